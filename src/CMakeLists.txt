@@ -1,0 +1,18 @@
+# The mimu library: one folder per layer (see docs/ARCHITECTURE in README).
+file(GLOB_RECURSE MIMU_SOURCES CONFIGURE_DEPENDS
+     ${CMAKE_CURRENT_SOURCE_DIR}/math/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/sensor/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/fusion/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cpp)
+
+add_library(mimu STATIC ${MIMU_SOURCES})
+add_library(mimu::mimu ALIAS mimu)
+target_include_directories(mimu PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_include_directories(mimu PRIVATE ${HDF5_INCLUDE_DIRS})
+target_link_libraries(mimu
+  PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
+  PRIVATE ${HDF5_C_LIBRARIES} mimu_warnings)
+target_compile_definitions(mimu PRIVATE ${HDF5_C_DEFINITIONS})
