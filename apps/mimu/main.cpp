@@ -1,0 +1,26 @@
+// mimu: wearable magnetic-inertial orientation tracking, on the command line.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <exception>
+
+#include "commands.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"mimu: high-rate wearable MIMU orientation tracking (see README.md)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "mimu 0.1.0");
+  mimu::cli::add_fuse_command(app);
+  mimu::cli::add_eval_command(app);
+  mimu::cli::add_tune_command(app);
+  mimu::cli::add_bench_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "mimu: error: {}\n", e.what());
+    return 1;
+  }
+  return 0;
+}

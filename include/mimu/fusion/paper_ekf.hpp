@@ -1,0 +1,406 @@
+// The paper's two quaternion EKFs (section 4.3, Eq. 8-22).
+//
+// State: the orientation quaternion only (gyro bias comes from a static test
+// before use, section 4.2). Each step:
+//   predict   q~ = q (x) q_delta(omega_bar dt)                       (Eq. 8)
+//             P~ = F P F^T + Q                                         (Eq. 9)
+//   correct   with the accelerometer (Eq. 11, 14-17) and the magnetometer
+//             (Eq. 11-form reference, or Eq. 18), each against the same
+//             prediction,
+//   fuse      P = (Pa^-1 + Pm^-1)^-1, x = P (Pa^-1 xa + Pm^-1 xm)    (Eq. 21-22)
+//   renormalise.
+// EKF#1 keeps Q, R^a and R^m constant. EKF#2 adapts Q with |omega_bar|
+// (Eq. 10), R^a with the accelerometer norm during initialisation (Eq. 12) and
+// with the residual afterwards (Eq. 13), and after initialisation replaces the
+// magnetometer model with Eq. 18, whose R^m follows the residual at low rates
+// (Eq. 19) and the change of magnetic inclination at high rates (Eq. 20).
+//
+// Conventions (DESIGN.md): q rotates sensor vectors into ENU, so the predicted
+// gravity of Eq. 11 is g_p = C(q)^T [0 0 1] in the sensor frame. Eq. 17 is
+// (I - K H) P. Eq. 18 is used in its equivalent state-dependent form
+// h(q) = C(q)^T m_ref with m_ref = C(q_prev) m_prev, so that its Jacobian is
+// the usual one. Eq. 21-22 are evaluated in information form,
+//   P^-1 = n P~^-1 + sum_i H_i^T R_i^-1 H_i,  x = x~ + P sum_i H_i^T R_i^-1 y_i,
+// with n the number of measurements fused this step (the algebra of Eq. 21-22
+// with Pa, Pm from Eq. 17): two 4x4 inverses instead of two 3x3 and three 4x4.
+#pragma once
+
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+
+#include "mimu/fusion/filter.hpp"
+#include "mimu/fusion/initial_orientation.hpp"
+
+namespace mimu::fusion {
+
+/// variance + scale * max(x - threshold, 0): the one shape of every adaptive
+/// covariance in the paper (Eq. 10, 12, 13, 19, 20).
+struct AdaptiveVariance {
+  double variance = 1e-3;
+  double scale = 0.0;
+  double threshold = 0.0;
+
+  template <typename T>
+  T operator()(T x) const {
+    return T(variance) + T(scale) * std::max(x - T(threshold), T(0));
+  }
+};
+
+/// Parameters of EKF#1 (constant covariances). Units: Q per step on quaternion
+/// components; R on unit-vector components.
+struct Ekf1Params {
+  double q_variance = 1.2e-6;   // Q = q_variance I
+  double ra_variance = 0.18;    // R^a = ra_variance I
+  double rm_variance = 1.3;     // R^m = rm_variance I
+  double p0 = 1e-4;             // P0 = p0 I
+  double init_duration_s = 1.0;  // m_avg (and g_avg) averaged over this period
+  bool start_from_first_sample = true;  // false: the paper's identity start
+};
+
+/// Parameters of EKF#2 (adaptive covariances). The defaults are tuned by
+/// `mimu tune ekf2` on the BROAD tuning split (see README).
+struct Ekf2Params {
+  AdaptiveVariance q{1.0e-6, 2.0e-6, 0.1};       // Eq. 10, x = |omega_bar| (rad/s)
+  AdaptiveVariance ra_init{0.05, 1.0, 0.2};      // Eq. 12, x = | |a| - g_avg | (m/s^2)
+  AdaptiveVariance ra{0.15, 20.0, 0.05};         // Eq. 13, x = |y_a|
+  AdaptiveVariance rm_init{0.5, 0.5, 2.0};       // Eq. 12 for the magnetometer, x = | |m| - m_avg | (uT)
+  AdaptiveVariance rm_residual{0.1, 10.0, 0.02};  // Eq. 19, x = |y_m|
+  AdaptiveVariance rm_inclination{0.1, 50.0, 0.005};  // Eq. 20, x = |d theta_incl| (rad)
+  double rm_limit = 1.0;                         // Eq. 19 while |omega_bar| <= limit (rad/s)
+  double p0 = 1e-4;
+  double init_duration_s = 1.0;
+  bool start_from_first_sample = true;
+};
+
+/// Which magnetometer model a step used.
+enum class MagModel : std::uint8_t { kNone, kReference, kResidual, kInclination };
+
+/// What one update did, for plots and diagnostics (x-io Fusion style).
+template <typename T>
+struct EkfInternalState {
+  T omega_bar_norm = 0;      // |omega_bar| (rad/s)
+  T q_variance = 0;          // Q_ii this step (Eq. 10 or constant)
+  T ra_variance = 0;         // R^a_ii this step (Eq. 12/13 or constant)
+  T rm_variance = 0;         // R^m_ii this step (Eq. 12, 19, 20 or constant)
+  T acc_residual_norm = 0;   // |y_a|
+  T mag_residual_norm = 0;   // |y_m|
+  T inclination = 0;         // theta_incl (rad), angle between g_p and m
+  T inclination_change = 0;  // |theta_k - theta_{k-1}| (rad)
+  bool initialising = true;
+  bool acc_used = false;
+  bool mag_used = false;
+  MagModel mag_model = MagModel::kNone;
+};
+
+namespace detail {
+
+/// The machinery both EKFs share: prediction, measurement terms, fusion.
+template <typename T>
+class QuaternionEkfCore {
+ public:
+  using Mat4 = math::Mat4<T>;
+  using H3x4 = Eigen::Matrix<T, 3, 4>;
+
+  void reset(T p0) {
+    q_ = math::identity_quat<T>();
+    p_ = Mat4::Identity() * p0;
+  }
+  void set_quaternion(const Quat<T>& q) { q_ = math::quat_normalized(q); }
+  const Quat<T>& q() const { return q_; }
+  const Mat4& p() const { return p_; }
+
+  /// Eq. 8-9; omega_bar = (omega_k + omega_{k-1}) / 2 is the caller's.
+  void predict(const Vec3<T>& omega_bar, T dt, T q_var) {
+    q_delta_ = math::quat_from_rotation_vector<T>(omega_bar * dt);
+    const Mat4 f = math::quat_right_matrix(q_delta_);  // d(q (x) q_delta)/dq
+    q_pred_ = math::quat_multiply(q_, q_delta_);
+    p_pred_ = f * p_ * f.transpose();
+    p_pred_.diagonal().array() += q_var;
+    info_.setZero();
+    rhs_.setZero();
+    n_meas_ = 0;
+  }
+
+  const Quat<T>& q_pred() const { return q_pred_; }
+  const Quat<T>& q_delta() const { return q_delta_; }
+
+  /// Predicted sensor-frame direction of an earth-frame unit vector, and H.
+  Vec3<T> predict_direction(const Vec3<T>& ref_earth, H3x4& h) const {
+    h = math::rotate_inverse_jacobian(q_pred_, ref_earth);
+    return math::rotate_inverse(q_pred_, ref_earth);
+  }
+
+  /// Adds one vector measurement with residual y, Jacobian H and R = r I.
+  void add_measurement(const Vec3<T>& y, const H3x4& h, T r) {
+    const T r_inv = T(1) / r;
+    info_.noalias() += r_inv * (h.transpose() * h);
+    rhs_.noalias() += r_inv * (h.transpose() * y);
+    ++n_meas_;
+  }
+
+  /// Eq. 21-22 (information form) and renormalisation.
+  void fuse() {
+    if (n_meas_ == 0) {
+      q_ = math::quat_normalized(q_pred_);
+      p_ = p_pred_;
+      return;
+    }
+    const Mat4 y = T(n_meas_) * p_pred_.inverse() + info_;
+    p_ = y.inverse();
+    p_ = T(0.5) * (p_ + p_.transpose());
+    q_ = math::quat_normalized(Quat<T>(q_pred_ + p_ * rhs_));
+  }
+
+ private:
+  Quat<T> q_ = math::identity_quat<T>();
+  Quat<T> q_pred_ = math::identity_quat<T>();
+  Quat<T> q_delta_ = math::identity_quat<T>();
+  Mat4 p_ = Mat4::Identity();
+  Mat4 p_pred_ = Mat4::Identity();
+  Mat4 info_ = Mat4::Zero();
+  Quat<T> rhs_ = Quat<T>::Zero();
+  int n_meas_ = 0;
+};
+
+/// The paper's magnetic reference: [sqrt(mx^2 + my^2), 0, mz] in its
+/// north-first frame, i.e. [0, sqrt(mx^2 + my^2), mz] in ENU, normalised.
+template <typename T>
+Vec3<T> north_reference(const Vec3<T>& m_earth) {
+  const Vec3<T> r(T(0), std::hypot(m_earth[0], m_earth[1]), m_earth[2]);
+  const T n = r.norm();
+  return n > T(0) ? Vec3<T>(r / n) : Vec3<T>(T(0), T(1), T(0));
+}
+
+/// Shared bookkeeping of the initialisation period: running means of |a|, |m|
+/// and of the earth-frame field direction (m_avg).
+template <typename T>
+struct InitAverages {
+  T elapsed = 0;
+  T g_sum = 0;
+  int g_count = 0;
+  T m_norm_sum = 0;
+  Vec3<T> m_dir_sum = Vec3<T>::Zero();
+  int m_count = 0;
+
+  T g_avg() const { return g_count > 0 ? g_sum / T(g_count) : T(9.81); }
+  T m_norm_avg() const { return m_count > 0 ? m_norm_sum / T(m_count) : T(0); }
+  Vec3<T> m_dir_avg() const {
+    return m_count > 0 ? Vec3<T>(m_dir_sum / T(m_count)) : Vec3<T>(T(0), T(1), T(0));
+  }
+};
+
+}  // namespace detail
+
+/// Common driver of EKF#1 and EKF#2: input checks, start, the init period.
+/// Derived filters supply the covariances and the magnetometer model.
+template <typename T, typename Derived, typename Params>
+class PaperEkfBase : public OrientationFilter<T> {
+ public:
+  explicit PaperEkfBase(Params p) : p_(p) { reset(); }
+
+  void reset() override {
+    core_.reset(T(p_.p0));
+    gate_.reset();
+    started_ = false;
+    init_ = {};
+    state_ = {};
+    flags_ = 0;
+    have_prev_mag_ = false;
+    prev_inclination_ = T(0);
+  }
+  bool initialised() const override { return started_; }
+  Quat<T> quaternion() const override { return core_.q(); }
+  std::uint32_t flags() const override { return flags_; }
+
+  const Params& params() const { return p_; }
+  const EkfInternalState<T>& internal_state() const { return state_; }
+  const math::Mat4<T>& covariance() const { return core_.p(); }
+  bool initialising() const { return init_.elapsed < T(p_.init_duration_s); }
+
+  void update(const ImuSample<T>& s) override {
+    const auto g = gate_.check(s);
+    flags_ = g.flags;
+    if (!g.use_gyr) return;
+    if (!started_) {
+      start(s, g);
+      return;
+    }
+    const bool init_phase = initialising();
+    state_.initialising = init_phase;
+    if (init_phase) flags_ |= kFlagInitialising;
+
+    const Vec3<T> omega_bar = T(0.5) * (s.gyr + prev_gyr_);  // Eq. 8's mean rate
+    prev_gyr_ = s.gyr;
+    const T w_norm = omega_bar.norm();
+    state_.omega_bar_norm = w_norm;
+    state_.q_variance = derived().process_variance(w_norm);
+    core_.predict(omega_bar, g.dt, state_.q_variance);
+
+    // Accelerometer (Eq. 11-17): unit gravity against its prediction.
+    Vec3<T> g_pred_dir = math::rotate_inverse(core_.q_pred(), Vec3<T>(T(0), T(0), T(1)));
+    state_.acc_used = false;
+    if (g.use_acc) {
+      const T a_norm = s.acc.norm();
+      const Vec3<T> a_hat = s.acc / a_norm;
+      typename detail::QuaternionEkfCore<T>::H3x4 h;
+      g_pred_dir = core_.predict_direction(Vec3<T>(T(0), T(0), T(1)), h);
+      const Vec3<T> y = a_hat - g_pred_dir;
+      state_.acc_residual_norm = y.norm();
+      state_.ra_variance = derived().acc_variance(init_phase, a_norm, init_.g_avg(), y.norm());
+      core_.add_measurement(y, h, state_.ra_variance);
+      state_.acc_used = true;
+      flags_ |= kFlagAccUsed;
+      if (init_phase) {
+        init_.g_sum += a_norm;
+        ++init_.g_count;
+      }
+    }
+
+    // Magnetometer.
+    state_.mag_used = false;
+    state_.mag_model = MagModel::kNone;
+    Vec3<T> m_hat = Vec3<T>::Zero();
+    if (g.use_mag) {
+      const T m_norm = s.mag.norm();
+      m_hat = s.mag / m_norm;
+      const T incl = std::acos(std::clamp(g_pred_dir.normalized().dot(m_hat), T(-1), T(1)));
+      state_.inclination = incl;
+      state_.inclination_change = have_prev_mag_ ? std::abs(incl - prev_inclination_) : T(0);
+      prev_inclination_ = incl;
+      typename detail::QuaternionEkfCore<T>::H3x4 h;
+      Vec3<T> ref;
+      if (init_phase) {
+        // Reference from the averaged field (paper: m_n from m_avg).
+        init_.m_norm_sum += m_norm;
+        init_.m_dir_sum += math::rotate(core_.q_pred(), m_hat);
+        ++init_.m_count;
+        ref = detail::north_reference(init_.m_dir_avg());
+        state_.mag_model = MagModel::kReference;
+        state_.rm_variance = derived().mag_init_variance(m_norm, init_.m_norm_avg());
+      } else {
+        ref = derived().mag_reference(prev_mag_earth_, state_);
+        state_.rm_variance = T(0);
+      }
+      const Vec3<T> y = m_hat - core_.predict_direction(ref, h);
+      state_.mag_residual_norm = y.norm();
+      if (!init_phase) state_.rm_variance = derived().mag_variance(w_norm, y.norm(), state_);
+      core_.add_measurement(y, h, state_.rm_variance);
+      state_.mag_used = true;
+      flags_ |= kFlagMagUsed;
+    }
+
+    core_.fuse();
+    if (g.use_mag) {
+      // m_{k-1} for the next step, in the earth frame by the new estimate.
+      prev_mag_earth_ = math::rotate(core_.q(), m_hat);
+      have_prev_mag_ = true;
+    }
+    init_.elapsed += g.dt;
+  }
+
+ protected:
+  Derived& derived() { return static_cast<Derived&>(*this); }
+  Params p_;
+
+ private:
+  void start(const ImuSample<T>& s, const typename InputGate<T>::Result& g) {
+    started_ = true;
+    prev_gyr_ = s.gyr;
+    Quat<T> q = math::identity_quat<T>();
+    if (p_.start_from_first_sample) {
+      if (g.use_acc && g.use_mag)
+        orientation_from_acc_mag(s.acc, s.mag, q);
+      else if (g.use_acc)
+        orientation_from_acc(s.acc, q);
+    }
+    core_.set_quaternion(q);
+    state_.initialising = true;
+    flags_ |= kFlagInitialising;
+    if (g.use_acc) {
+      init_.g_sum += s.acc.norm();
+      ++init_.g_count;
+    }
+    if (g.use_mag) {
+      const Vec3<T> m_hat = s.mag.normalized();
+      init_.m_norm_sum += s.mag.norm();
+      init_.m_dir_sum += math::rotate(q, m_hat);
+      ++init_.m_count;
+      prev_mag_earth_ = math::rotate(q, m_hat);
+      have_prev_mag_ = true;
+      prev_inclination_ = std::acos(
+          std::clamp(math::rotate_inverse(q, Vec3<T>(T(0), T(0), T(1))).dot(m_hat), T(-1), T(1)));
+    }
+  }
+
+  detail::QuaternionEkfCore<T> core_;
+  InputGate<T> gate_;
+  detail::InitAverages<T> init_;
+  EkfInternalState<T> state_;
+  Vec3<T> prev_gyr_ = Vec3<T>::Zero();
+  Vec3<T> prev_mag_earth_ = Vec3<T>(T(0), T(1), T(0));
+  T prev_inclination_ = 0;
+  bool have_prev_mag_ = false;
+  bool started_ = false;
+  std::uint32_t flags_ = 0;
+};
+
+/// EKF#1: constant Q, R^a, R^m; after initialisation the magnetic reference
+/// is reset every step to the previous reading in the earth frame, its
+/// horizontal part put on north (section 4.3, "a reset of magnetic reference
+/// vector to its best guess").
+template <typename T>
+class Ekf1 final : public PaperEkfBase<T, Ekf1<T>, Ekf1Params> {
+  using Base = PaperEkfBase<T, Ekf1<T>, Ekf1Params>;
+  friend Base;
+
+ public:
+  explicit Ekf1(Ekf1Params p = {}) : Base(p) {}
+  const char* name() const override { return "ekf1"; }
+
+ private:
+  T process_variance(T) const { return T(this->p_.q_variance); }
+  T acc_variance(bool, T, T, T) const { return T(this->p_.ra_variance); }
+  T mag_init_variance(T, T) const { return T(this->p_.rm_variance); }
+  Vec3<T> mag_reference(const Vec3<T>& prev_mag_earth, EkfInternalState<T>& st) const {
+    st.mag_model = MagModel::kReference;
+    return detail::north_reference(prev_mag_earth);
+  }
+  T mag_variance(T, T, const EkfInternalState<T>&) const { return T(this->p_.rm_variance); }
+};
+
+/// EKF#2: adaptive Q (Eq. 10), R^a (Eq. 12 then 13), magnetometer by Eq. 18
+/// with R^m from Eq. 19 or 20.
+template <typename T>
+class Ekf2 final : public PaperEkfBase<T, Ekf2<T>, Ekf2Params> {
+  using Base = PaperEkfBase<T, Ekf2<T>, Ekf2Params>;
+  friend Base;
+
+ public:
+  explicit Ekf2(Ekf2Params p = {}) : Base(p) {}
+  const char* name() const override { return "ekf2"; }
+
+ private:
+  T process_variance(T w_norm) const { return this->p_.q(w_norm); }  // Eq. 10
+  T acc_variance(bool init_phase, T a_norm, T g_avg, T y_norm) const {
+    return init_phase ? this->p_.ra_init(std::abs(a_norm - g_avg))  // Eq. 12
+                      : this->p_.ra(y_norm);                       // Eq. 13
+  }
+  T mag_init_variance(T m_norm, T m_avg) const {
+    return this->p_.rm_init(std::abs(m_norm - m_avg));  // Eq. 12, magnetometer form
+  }
+  /// Eq. 18: the previous reading, carried by the orientation change.
+  Vec3<T> mag_reference(const Vec3<T>& prev_mag_earth, EkfInternalState<T>&) const {
+    return prev_mag_earth;
+  }
+  T mag_variance(T w_norm, T y_norm, EkfInternalState<T>& st) const {
+    if (w_norm <= T(this->p_.rm_limit)) {
+      st.mag_model = MagModel::kResidual;
+      return this->p_.rm_residual(y_norm);  // Eq. 19
+    }
+    st.mag_model = MagModel::kInclination;
+    return this->p_.rm_inclination(st.inclination_change);  // Eq. 20
+  }
+};
+
+}  // namespace mimu::fusion

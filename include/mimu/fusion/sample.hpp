@@ -1,0 +1,111 @@
+// What a filter consumes per step, and the flags it reports per step.
+#pragma once
+
+#include <cstdint>
+
+#include "mimu/math/quaternion.hpp"
+
+namespace mimu::fusion {
+
+using math::Quat;
+using math::Vec3;
+
+/// One calibrated sample (Eq. 4-6 already applied). The magnetometer may run
+/// slower than gyro and accelerometer (1 kHz and 500 Hz on the improved node):
+/// has_mag says whether this step carries a magnetometer reading.
+template <typename T>
+struct ImuSample {
+  std::int64_t t_ns = 0;  // monotonic timestamp, nanoseconds
+  Vec3<T> gyr = Vec3<T>::Zero();  // rad/s
+  Vec3<T> acc = Vec3<T>::Zero();  // m/s^2 (specific force; points up at rest)
+  Vec3<T> mag = Vec3<T>::Zero();  // uT (any consistent unit; only direction and norm ratios matter)
+  bool has_mag = false;
+};
+
+/// Per-update flags, a bit set (x-io Fusion style: what happened this step).
+enum SampleFlag : std::uint32_t {
+  kFlagNone = 0,
+  kFlagBadTime = 1u << 0,   // non-monotonic or absurd time step: sample not used
+  kFlagBadGyr = 1u << 1,    // NaN/Inf/out-of-range gyro: sample not used
+  kFlagBadAcc = 1u << 2,    // NaN/Inf/out-of-range/zero accelerometer: no tilt correction
+  kFlagBadMag = 1u << 3,    // NaN/Inf/out-of-range/zero magnetometer: no heading correction
+  kFlagAccUsed = 1u << 4,   // accelerometer correction applied
+  kFlagMagUsed = 1u << 5,   // magnetometer correction applied
+  kFlagInitialising = 1u << 6,  // inside the initialisation period
+  kFlagMagRejected = 1u << 7,   // magnetometer seen as disturbed and not used
+  kFlagAccRejected = 1u << 8,   // accelerometer seen as disturbed and not used
+  kFlagRest = 1u << 9,          // the sensor is judged at rest
+  kFlagMagDisturbedNorm = 1u << 10,  // reason: field norm off the learned reference
+  kFlagMagDisturbedDip = 1u << 11,   // reason: dip angle off the learned reference
+  kFlagMagDisturbedInnovation = 1u << 12,  // reason: heading innovation too large
+};
+
+/// Limits beyond which a reading cannot be real for a body-worn MIMU
+/// (MEMS full scales are +-2000 deg/s, +-16 g; the earth field is < 100 uT and
+/// a magnet next to the sensor stays well below 5 mT).
+template <typename T>
+struct InputLimits {
+  T max_gyr = T(50);       // rad/s (2865 deg/s)
+  T max_acc = T(500);      // m/s^2 (51 g)
+  T max_mag = T(5000);     // uT
+  T max_dt = T(0.5);       // s: a longer gap is a dropout, not a step to integrate
+};
+
+/// Validates a sample and turns timestamps into a step dt, the same way for
+/// every filter. A bad time step re-synchronises the time base to the sample
+/// (so the filter recovers by itself after a jump) but the sample is not used.
+template <typename T>
+class InputGate {
+ public:
+  struct Result {
+    std::uint32_t flags = kFlagNone;
+    T dt = T(0);
+    bool use_gyr = false;   // gyro usable and dt valid: predict
+    bool use_acc = false;
+    bool use_mag = false;
+    bool first = false;     // first valid sample since reset
+  };
+
+  explicit InputGate(InputLimits<T> limits = {}) : limits_(limits) {}
+  void reset() { have_time_ = false; }
+  const InputLimits<T>& limits() const { return limits_; }
+
+  Result check(const ImuSample<T>& s) {
+    Result r;
+    const bool gyr_ok = s.gyr.allFinite() && s.gyr.cwiseAbs().maxCoeff() <= limits_.max_gyr;
+    const T acc_n = s.acc.norm();
+    const bool acc_ok = s.acc.allFinite() && acc_n > T(1e-6) && acc_n <= limits_.max_acc;
+    const T mag_n = s.mag.norm();
+    const bool mag_ok = s.mag.allFinite() && mag_n > T(1e-6) && mag_n <= limits_.max_mag;
+    if (!gyr_ok) r.flags |= kFlagBadGyr;
+    if (!acc_ok) r.flags |= kFlagBadAcc;
+    if (s.has_mag && !mag_ok) r.flags |= kFlagBadMag;
+
+    if (!have_time_) {
+      r.first = true;
+      r.dt = T(0);
+    } else {
+      const std::int64_t step = s.t_ns - last_t_ns_;
+      r.dt = T(static_cast<double>(step) * 1e-9);
+      if (step <= 0 || r.dt > limits_.max_dt) {
+        r.flags |= kFlagBadTime;
+        last_t_ns_ = s.t_ns;  // re-synchronise; this sample is not used
+        return r;
+      }
+    }
+    if (!gyr_ok) return r;  // without a gyro reading nothing is predicted or corrected
+    have_time_ = true;
+    last_t_ns_ = s.t_ns;
+    r.use_gyr = true;
+    r.use_acc = acc_ok;
+    r.use_mag = s.has_mag && mag_ok;
+    return r;
+  }
+
+ private:
+  InputLimits<T> limits_;
+  bool have_time_ = false;
+  std::int64_t last_t_ns_ = 0;
+};
+
+}  // namespace mimu::fusion
