@@ -241,7 +241,10 @@ TEST(BroadHdf5, ReadsRealTrial) {
   // No time dataset in BROAD: times come from the rate.
   EXPECT_EQ(rec.time_ns[0], 0);
   EXPECT_EQ(rec.time_ns[1], std::llround(1e9 / rec.sampling_rate_hz));
-  EXPECT_EQ(rec.time_ns[n - 1], std::llround(static_cast<double>(n - 1) * 1e9 / 285.714));
+  // The stored rate is 2000/7 Hz exactly (h5dump prints it as 285.714): a
+  // 3.5 ms step.
+  EXPECT_NEAR(rec.sampling_rate_hz, 2000.0 / 7.0, 1e-9);
+  EXPECT_EQ(rec.time_ns[n - 1], static_cast<std::int64_t>(n - 1) * 3'500'000);
 
   std::size_t ones = 0;
   for (std::uint8_t m : rec.movement) {

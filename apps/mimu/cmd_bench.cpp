@@ -1,4 +1,80 @@
+// mimu bench: ns per filter update (median of repetitions), the ratio to
+// Madgwick measured in the same run, and how many 1 kHz nodes one core runs.
+#include <fmt/format.h>
+
+#include <map>
+
 #include "commands.hpp"
+
+#ifdef MIMU_HAVE_BENCH
+#include <benchmark/benchmark.h>
+
+#include "../../bench/bench_registry.hpp"
+#endif
+
 namespace mimu::cli {
-void add_bench_command(CLI::App&) {}
+
+#ifdef MIMU_HAVE_BENCH
+namespace {
+
+/// Keeps the median aggregate of every benchmark, and prints nothing itself.
+class MedianCollector : public benchmark::BenchmarkReporter {
+ public:
+  bool ReportContext(const Context&) override { return true; }
+  void ReportRuns(const std::vector<Run>& runs) override {
+    for (const auto& r : runs)
+      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median")
+        ns[r.run_name.function_name] = r.GetAdjustedRealTime();
+  }
+  std::map<std::string, double> ns;
+};
+
+struct BenchArgs {
+  int repetitions = 7;
+  double min_time = 0.2;
+  std::string filter_regex = ".*";
+};
+
+void run_bench(const BenchArgs& a) {
+  bench::register_filter_benchmarks();
+  std::vector<std::string> argv_s = {
+      "mimu-bench", fmt::format("--benchmark_repetitions={}", a.repetitions),
+      fmt::format("--benchmark_min_time={}", a.min_time), "--benchmark_report_aggregates_only=true",
+      "--benchmark_filter=" + a.filter_regex};
+  std::vector<char*> argv;
+  for (auto& s : argv_s) argv.push_back(s.data());
+  int argc = static_cast<int>(argv.size());
+  benchmark::Initialize(&argc, argv.data());
+  MedianCollector rep;
+  fmt::print(stderr, "running filter benchmarks ({} repetitions each)...\n", a.repetitions);
+  benchmark::RunSpecifiedBenchmarks(&rep);
+  const double base = rep.ns.count("update/madgwick/double") ? rep.ns["update/madgwick/double"] : 0;
+  fmt::print("{:<28} {:>12} {:>16} {:>22}\n", "benchmark", "ns/update", "x madgwick(dbl)",
+             "1 kHz nodes per core");
+  for (const auto& [name, ns] : rep.ns) {
+    fmt::print("{:<28} {:>12.1f} {:>16.2f} {:>22.0f}\n", name, ns, base > 0 ? ns / base : 0.0,
+               ns > 0 ? 1e9 / (ns * 1000.0) : 0.0);
+  }
+  fmt::print("(medians of {} repetitions; ratios are against Madgwick in the same run)\n",
+             a.repetitions);
 }
+
+}  // namespace
+#endif
+
+void add_bench_command(CLI::App& app) {
+#ifdef MIMU_HAVE_BENCH
+  auto args = std::make_shared<BenchArgs>();
+  CLI::App* cmd = app.add_subcommand("bench", "Benchmark the filters (ns per update, medians)");
+  cmd->add_option("--repetitions", args->repetitions, "Repetitions per benchmark")
+      ->capture_default_str();
+  cmd->add_option("--min-time", args->min_time, "Seconds per repetition")->capture_default_str();
+  cmd->add_option("--filter", args->filter_regex, "Regex over benchmark names")
+      ->capture_default_str();
+  cmd->callback([args] { run_bench(*args); });
+#else
+  (void)app;
+#endif
+}
+
+}  // namespace mimu::cli

@@ -30,6 +30,7 @@ struct FilterOptions {
   std::string gyro_bias = "default";  // default | static | none
   bool single_precision = false;
   bool no_mag = false;
+  std::string mag_repeats = "default";  // default | skip | use
   void add_to(CLI::App& cmd);
   eval::RunOptions to_run_options() const;
 };

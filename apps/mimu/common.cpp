@@ -32,6 +32,11 @@ void FilterOptions::add_to(CLI::App& cmd) {
       ->capture_default_str();
   cmd.add_flag("--float", single_precision, "Run the single-precision build of the filter");
   cmd.add_flag("--no-mag", no_mag, "Ignore the magnetometer (6D)");
+  cmd.add_option("--mag-repeats", mag_repeats,
+                 "A magnetometer row equal to the previous one: skip it as a held value, or use "
+                 "it; default: skip for ekf1/ekf2, use for the baselines")
+      ->check(CLI::IsMember({"default", "skip", "use"}))
+      ->capture_default_str();
 }
 
 eval::RunOptions FilterOptions::to_run_options() const {
@@ -59,6 +64,8 @@ eval::RunOptions FilterOptions::to_run_options() const {
   if (gyro_bias == "none") o.static_gyro_bias = false;
   o.single_precision = single_precision;
   o.use_magnetometer = !no_mag;
+  if (mag_repeats == "skip") o.repeated_mag_as_missing = true;
+  if (mag_repeats == "use") o.repeated_mag_as_missing = false;
   return o;
 }
 

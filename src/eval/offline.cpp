@@ -12,6 +12,8 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
   auto filter = fusion::make_filter<T>(opt.filter, opt.params);
   const bool use_bias =
       opt.static_gyro_bias.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter));
+  const bool skip_repeats =
+      opt.repeated_mag_as_missing.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter));
   fusion::StaticGyroBias<T> bias(fusion::gyro_bias_params_from_json(opt.gyro_bias_params));
 
   io::Estimates est;
@@ -33,6 +35,8 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
     s.gyr = gyr.cast<T>();
     s.acc = acc.cast<T>();
     s.has_mag = opt.use_magnetometer && !rec.mag[i].array().isNaN().all();
+    if (s.has_mag && skip_repeats && i > 0 && rec.mag[i] == rec.mag[i - 1])
+      s.has_mag = false;
     s.mag = mag.cast<T>();
     if (use_bias) {
       const T dt = i == 0 ? T(0) : T(static_cast<double>(s.t_ns - prev_t) * 1e-9);

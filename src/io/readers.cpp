@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -29,7 +30,10 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 double median_step_ns(const std::vector<std::int64_t>& t) {
   std::vector<double> steps(t.size() - 1);
   for (std::size_t i = 1; i < t.size(); ++i) {
-    steps[i - 1] = static_cast<double>(t[i] - t[i - 1]);
+    // Callers ensure t increases, so the true step is positive and below
+    // 2^64: unsigned subtraction gives it exactly where int64 could overflow.
+    steps[i - 1] = static_cast<double>(static_cast<std::uint64_t>(t[i]) -
+                                       static_cast<std::uint64_t>(t[i - 1]));
   }
   const std::size_t mid = steps.size() / 2;
   std::nth_element(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(mid), steps.end());
@@ -60,6 +64,13 @@ class Hdf5Reader {
     std::error_code ec;
     if (!std::filesystem::exists(path, ec)) fail_file("no such file");
     if (std::filesystem::is_directory(path, ec)) fail_file("is a directory, not an HDF5 file");
+    // Permissions and the like, reported as the OS sees them rather than as
+    // a vague HDF5 open failure.
+    if (std::FILE* probe = std::fopen(path.c_str(), "rb")) {
+      std::fclose(probe);
+    } else {
+      fail_file(fmt::format("cannot open: {}", std::strerror(errno)));
+    }
     // H5Fis_hdf5 tells "not HDF5 at all" apart from "HDF5 but damaged".
     const htri_t is_hdf5 = H5Fis_hdf5(path.c_str());
     if (is_hdf5 == 0) fail_file("not an HDF5 file (no HDF5 signature)");
@@ -683,6 +694,11 @@ Recording read_broad_hdf5(const std::string& path) {
   } else {
     f.fail_attr("sampling_rate",
                 "missing (and no 'time_ns' or 'time_s' dataset to derive the rate from)");
+  }
+  if (!time && static_cast<double>(n - 1) * 1e9 / rec.sampling_rate_hz > 9.2e18) {
+    f.fail_attr("sampling_rate", fmt::format("{} Hz is too low: {} samples overflow int64 "
+                                             "nanosecond timestamps",
+                                             rec.sampling_rate_hz, n));
   }
   rec.time_ns = time ? std::move(*time) : times_from_rate(n, rec.sampling_rate_hz);
 

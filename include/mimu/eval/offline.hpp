@@ -21,6 +21,12 @@ struct RunOptions {
   nlohmann::json gyro_bias_params = nlohmann::json::object();
   bool single_precision = false;  // run the float build of the filter
   bool use_magnetometer = true;   // false: drop every magnetometer sample (6D)
+  /// A magnetometer row identical to the previous one is a held value, not a
+  /// new reading (BROAD's magnetometer runs slower than its gyro and repeats
+  /// rows): pass it to the filter as "no magnetometer sample this step".
+  /// Unset: on for the paper's EKFs (Eq. 18 compares consecutive readings),
+  /// off for the baselines (BROAD's published runs fed every row).
+  std::optional<bool> repeated_mag_as_missing;
   std::optional<sensor::NodeCalibration> calibration;  // applied to raw readings
 };
 

@@ -1,0 +1,71 @@
+// Cost of one filter update, per filter and scalar type (Google Benchmark).
+// Run through `mimu bench`, which adds medians, ratios and nodes per core.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "bench_registry.hpp"
+#include "mimu/fusion/registry.hpp"
+
+namespace mimu::bench {
+
+namespace {
+
+/// A deterministic 286 Hz-like stream: varied rotation, gravity plus body
+/// acceleration, earth field with noise, so every branch of the filters runs.
+template <typename T>
+std::vector<fusion::ImuSample<T>> make_stream(std::size_t n) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::vector<fusion::ImuSample<T>> out(n);
+  Eigen::Vector4d q(1, 0, 0, 0);
+  const double dt = 1.0 / 1000.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double t = static_cast<double>(i) * dt;
+    const Eigen::Vector3d w(2.0 * std::sin(1.1 * t), 1.5 * std::cos(0.7 * t), 2.5 * std::sin(0.3 * t));
+    q = math::quat_normalized<double>(
+        math::quat_multiply<double>(q, math::quat_from_rotation_vector<double>(Eigen::Vector3d(w * dt))));
+    auto& s = out[i];
+    s.t_ns = static_cast<std::int64_t>(i) * 1'000'000;
+    s.gyr = (w + 0.01 * Eigen::Vector3d(noise(rng), noise(rng), noise(rng))).cast<T>();
+    const Eigen::Vector3d lin(0.5 * std::sin(5 * t), 0.3 * std::cos(3 * t), 0.0);
+    s.acc = math::rotate_inverse<double>(q, Eigen::Vector3d(lin + Eigen::Vector3d(0, 0, 9.81)))
+                .cast<T>();
+    s.mag = (math::rotate_inverse<double>(q, Eigen::Vector3d(0, 19, -45)) +
+             0.3 * Eigen::Vector3d(noise(rng), noise(rng), noise(rng)))
+                .cast<T>();
+    s.has_mag = true;
+  }
+  return out;
+}
+
+template <typename T>
+void bm_filter_update(benchmark::State& state, const char* name) {
+  static const auto stream = make_stream<T>(8192);
+  auto filter = fusion::make_filter<T>(name);
+  std::size_t i = 0;
+  for (auto _ : state) {
+    filter->update(stream[i]);
+    benchmark::DoNotOptimize(filter->quaternion());
+    if (++i == stream.size()) i = 0;  // wrap: time steps then jump back, flagged, cheap
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
+}  // namespace
+
+void register_filter_benchmarks() {
+  static bool done = false;
+  if (done) return;
+  done = true;
+  for (const char* name : {"ekf1", "ekf2", "madgwick", "mahony"}) {
+    benchmark::RegisterBenchmark((std::string("update/") + name + "/double").c_str(),
+                                 [name](benchmark::State& s) { bm_filter_update<double>(s, name); });
+    benchmark::RegisterBenchmark((std::string("update/") + name + "/float").c_str(),
+                                 [name](benchmark::State& s) { bm_filter_update<float>(s, name); });
+  }
+}
+
+}  // namespace mimu::bench
