@@ -173,20 +173,31 @@ Vec3<T> north_reference(const Vec3<T>& m_earth) {
 }
 
 /// Shared bookkeeping of the initialisation period: running means of |a|, |m|
-/// and of the earth-frame field direction (m_avg).
+/// and of m_hat . a_hat. The paper builds m_n = [sqrt(mx^2 + my^2), 0, mz]
+/// from the sensor-frame m_avg, which is the earth-frame reference only when
+/// the node starts level; the mean of m_hat . a_hat (the sine of the dip) is
+/// the same reference for any starting attitude, and does not depend on the
+/// estimate that is still converging.
 template <typename T>
 struct InitAverages {
   T elapsed = 0;
   T g_sum = 0;
   int g_count = 0;
   T m_norm_sum = 0;
-  Vec3<T> m_dir_sum = Vec3<T>::Zero();
+  T up_dot_sum = 0;  // sum of m_hat . a_hat
   int m_count = 0;
 
   T g_avg() const { return g_count > 0 ? g_sum / T(g_count) : T(9.81); }
   T m_norm_avg() const { return m_count > 0 ? m_norm_sum / T(m_count) : T(0); }
-  Vec3<T> m_dir_avg() const {
-    return m_count > 0 ? Vec3<T>(m_dir_sum / T(m_count)) : Vec3<T>(T(0), T(1), T(0));
+  void add_mag(const Vec3<T>& mag, const Vec3<T>& m_hat, const Vec3<T>& acc) {
+    m_norm_sum += mag.norm();
+    up_dot_sum += m_hat.dot(acc.normalized());
+    ++m_count;
+  }
+  /// m_n in ENU: horizontal part on north, vertical part from the mean dip.
+  Vec3<T> reference() const {
+    const T up = m_count > 0 ? std::clamp(up_dot_sum / T(m_count), T(-1), T(1)) : T(0);
+    return Vec3<T>(T(0), std::sqrt(std::max(T(0), T(1) - up * up)), up);
   }
 };
 
@@ -272,10 +283,8 @@ class PaperEkfBase : public OrientationFilter<T> {
       Vec3<T> ref;
       if (init_phase) {
         // Reference from the averaged field (paper: m_n from m_avg).
-        init_.m_norm_sum += m_norm;
-        init_.m_dir_sum += math::rotate(core_.q_pred(), m_hat);
-        ++init_.m_count;
-        ref = detail::north_reference(init_.m_dir_avg());
+        if (g.use_acc) init_.add_mag(s.mag, m_hat, s.acc);
+        ref = init_.reference();
         state_.mag_model = MagModel::kReference;
         state_.rm_variance = derived().mag_init_variance(m_norm, init_.m_norm_avg());
       } else {
@@ -323,9 +332,7 @@ class PaperEkfBase : public OrientationFilter<T> {
     }
     if (g.use_mag) {
       const Vec3<T> m_hat = s.mag.normalized();
-      init_.m_norm_sum += s.mag.norm();
-      init_.m_dir_sum += math::rotate(q, m_hat);
-      ++init_.m_count;
+      if (g.use_acc) init_.add_mag(s.mag, m_hat, s.acc);
       prev_mag_earth_ = math::rotate(q, m_hat);
       have_prev_mag_ = true;
       prev_inclination_ = std::acos(

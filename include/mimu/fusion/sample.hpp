@@ -49,11 +49,14 @@ struct InputLimits {
   T max_acc = T(500);      // m/s^2 (51 g)
   T max_mag = T(5000);     // uT
   T max_dt = T(0.5);       // s: a longer gap is a dropout, not a step to integrate
+  int resync_after = 3;    // consecutive bad time steps that mean the clock jumped
 };
 
 /// Validates a sample and turns timestamps into a step dt, the same way for
-/// every filter. A bad time step re-synchronises the time base to the sample
-/// (so the filter recovers by itself after a jump) but the sample is not used.
+/// every filter. A sample with a bad time step is not used; the time base is
+/// kept, so one glitched timestamp costs one sample. After `resync_after`
+/// bad steps in a row the clock itself has jumped: the time base moves to it
+/// and the filter goes on by itself.
 template <typename T>
 class InputGate {
  public:
@@ -67,7 +70,10 @@ class InputGate {
   };
 
   explicit InputGate(InputLimits<T> limits = {}) : limits_(limits) {}
-  void reset() { have_time_ = false; }
+  void reset() {
+    have_time_ = false;
+    bad_time_run_ = 0;
+  }
   const InputLimits<T>& limits() const { return limits_; }
 
   Result check(const ImuSample<T>& s) {
@@ -89,10 +95,14 @@ class InputGate {
       r.dt = T(static_cast<double>(step) * 1e-9);
       if (step <= 0 || r.dt > limits_.max_dt) {
         r.flags |= kFlagBadTime;
-        last_t_ns_ = s.t_ns;  // re-synchronise; this sample is not used
+        if (++bad_time_run_ >= limits_.resync_after) {
+          last_t_ns_ = s.t_ns;  // the clock jumped: follow it from here
+          bad_time_run_ = 0;
+        }
         return r;
       }
     }
+    bad_time_run_ = 0;
     if (!gyr_ok) return r;  // without a gyro reading nothing is predicted or corrected
     have_time_ = true;
     last_t_ns_ = s.t_ns;
@@ -106,6 +116,7 @@ class InputGate {
   InputLimits<T> limits_;
   bool have_time_ = false;
   std::int64_t last_t_ns_ = 0;
+  int bad_time_run_ = 0;
 };
 
 }  // namespace mimu::fusion

@@ -169,8 +169,10 @@ Quat<T> quat_from_rotation_matrix(const Mat3<T>& c) {
 /// Angle (rad, in [0, pi]) of the rotation between two unit quaternions.
 template <typename T>
 T quat_angle_between(const Quat<T>& a, const Quat<T>& b) {
-  const T d = std::abs(a.dot(b));
-  return T(2) * std::acos(std::min(T(1), d));
+  // atan2 of the relative rotation's parts keeps full precision at small
+  // angles, where 2 acos(|a . b|) loses half the digits.
+  const Quat<T> d = quat_multiply(a, quat_conjugate(b));
+  return T(2) * std::atan2(d.template tail<3>().norm(), std::abs(d[0]));
 }
 
 template <typename T>
