@@ -48,28 +48,34 @@ struct AdaptiveVariance {
 };
 
 /// Parameters of EKF#1 (constant covariances). Units: Q per step on quaternion
-/// components; R on unit-vector components.
+/// components; R on unit-vector components. Defaults: `mimu tune --filter ekf1`
+/// on the BROAD tuning split (config/ekf1_tuned.json; README "Accuracy").
 struct Ekf1Params {
-  double q_variance = 1.2e-6;   // Q = q_variance I
-  double ra_variance = 0.18;    // R^a = ra_variance I
-  double rm_variance = 1.3;     // R^m = rm_variance I
-  double p0 = 1e-4;             // P0 = p0 I
-  double init_duration_s = 1.0;  // m_avg (and g_avg) averaged over this period
-  bool start_from_first_sample = true;  // false: the paper's identity start
+  double q_variance = 6.224829862324845e-06;    // Q = q_variance I
+  double ra_variance = 0.06363961030678929;     // R^a = ra_variance I
+  double rm_variance = 0.11490485194281398;     // R^m = rm_variance I
+  double p0 = 3.125e-06;                        // P0 = p0 I
+  double init_duration_s = 0.7711054127039704;  // m_avg (and g_avg) averaged over this period
+  bool start_from_first_sample = true;          // false: the paper's identity start
 };
 
-/// Parameters of EKF#2 (adaptive covariances). The defaults are tuned by
-/// `mimu tune ekf2` on the BROAD tuning split (see README).
+/// Parameters of EKF#2 (adaptive covariances). Defaults: `mimu tune --filter
+/// ekf2` on the BROAD tuning split (config/ekf2_tuned.json; README "Accuracy").
 struct Ekf2Params {
-  AdaptiveVariance q{1.0e-6, 2.0e-6, 0.1};       // Eq. 10, x = |omega_bar| (rad/s)
-  AdaptiveVariance ra_init{0.05, 1.0, 0.2};      // Eq. 12, x = | |a| - g_avg | (m/s^2)
-  AdaptiveVariance ra{0.15, 20.0, 0.05};         // Eq. 13, x = |y_a|
-  AdaptiveVariance rm_init{0.5, 0.5, 2.0};       // Eq. 12 for the magnetometer, x = | |m| - m_avg | (uT)
-  AdaptiveVariance rm_residual{0.1, 10.0, 0.02};  // Eq. 19, x = |y_m|
-  AdaptiveVariance rm_inclination{0.1, 50.0, 0.005};  // Eq. 20, x = |d theta_incl| (rad)
-  double rm_limit = 1.0;                         // Eq. 19 while |omega_bar| <= limit (rad/s)
-  double p0 = 1e-4;
-  double init_duration_s = 1.0;
+  AdaptiveVariance q{6.727171322029716e-06, 2.0749432874416146e-05,
+                     4.149886574883231};       // Eq. 10, x = |omega_bar| (rad/s)
+  AdaptiveVariance ra_init{0.0064, 1.0, 0.2};  // Eq. 12, x = | |a| - g_avg | (m/s^2)
+  AdaptiveVariance ra{0.06877530324035033, 2.1022410381342866,
+                      0.18340080864093428};  // Eq. 13, x = |y_a|
+  AdaptiveVariance rm_init{0.0001, 0.5,
+                           2.0};  // Eq. 12 for the magnetometer, x = | |m| - m_avg | (uT)
+  AdaptiveVariance rm_residual{0.0022097086912079606, 348.9624744528826,
+                               0.018340080864093423};  // Eq. 19, x = |y_m|
+  AdaptiveVariance rm_inclination{0.019277635317599247, 200.00000000000017,
+                                  0.4585020216023356};  // Eq. 20, x = |d theta_incl| (rad)
+  double rm_limit = 1.189207115002721;                  // Eq. 19 while |omega_bar| <= limit (rad/s)
+  double p0 = 4.8828125e-08;
+  double init_duration_s = 1.6817928305074292;
   bool start_from_first_sample = true;
 };
 
@@ -391,7 +397,7 @@ class Ekf2 final : public PaperEkfBase<T, Ekf2<T>, Ekf2Params> {
   T process_variance(T w_norm) const { return this->p_.q(w_norm); }  // Eq. 10
   T acc_variance(bool init_phase, T a_norm, T g_avg, T y_norm) const {
     return init_phase ? this->p_.ra_init(std::abs(a_norm - g_avg))  // Eq. 12
-                      : this->p_.ra(y_norm);                       // Eq. 13
+                      : this->p_.ra(y_norm);                        // Eq. 13
   }
   T mag_init_variance(T m_norm, T m_avg) const {
     return this->p_.rm_init(std::abs(m_norm - m_avg));  // Eq. 12, magnetometer form

@@ -1,0 +1,121 @@
+// On real data (BROAD, ../shared/data/broad): the baselines reproduce the
+// published per-trial figures, which checks loading, start, frames and
+// metrics end to end; EKF#2 stays within its measured accuracy.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "mimu/eval/benchmark.hpp"
+#include "mimu/fusion/registry.hpp"
+#include "mimu/io/readers.hpp"
+
+namespace mimu {
+namespace {
+
+namespace fs = std::filesystem;
+const std::string kBroad = MIMU_BROAD_DIR;
+
+bool have_broad() { return fs::exists(kBroad + "/trials.json"); }
+
+/// The 17 trials, read once for the whole suite.
+const std::vector<io::Recording>& all_trials() {
+  static const std::vector<io::Recording> recs = [] {
+    std::vector<io::Recording> r;
+    for (const auto& f : eval::expand_inputs({kBroad})) r.push_back(io::read_recording(f));
+    return r;
+  }();
+  return recs;
+}
+
+void expect_reproduces(const std::string& filter) {
+  if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
+  std::ifstream in(kBroad + "/reference/" + filter + ".json");
+  ASSERT_TRUE(in) << "missing reference file";
+  const auto ref = nlohmann::json::parse(in).at("trials");
+  eval::RunOptions opt;
+  opt.filter = filter;
+  opt.single_precision = true;  // BROAD's runs were in float
+  const auto results = eval::evaluate_trials(all_trials(), opt, 2);
+  ASSERT_EQ(results.size(), 17u);
+  for (const auto& r : results) {
+    ASSERT_TRUE(ref.contains(r.name)) << r.name;
+    const auto& t = ref.at(r.name);
+    EXPECT_NEAR(r.errors.total_rmse_deg, t.at("total_rmse_deg").get<double>(), 0.01) << r.name;
+    EXPECT_NEAR(r.errors.heading_rmse_deg, t.at("heading_rmse_deg").get<double>(), 0.01) << r.name;
+    EXPECT_NEAR(r.errors.inclination_rmse_deg, t.at("inclination_rmse_deg").get<double>(), 0.01)
+        << r.name;
+  }
+}
+
+TEST(Broad, MadgwickReproducesPublishedFigures) { expect_reproduces("madgwick"); }
+TEST(Broad, MahonyReproducesPublishedFigures) { expect_reproduces("mahony"); }
+
+TEST(Broad, Ekf2RegressionOnTunedAndHeldOutTrials) {
+  if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
+  std::vector<io::Recording> recs;
+  for (const auto& r : all_trials()) {
+    const auto n = eval::trial_name(r.source);
+    if (n == "01_undisturbed_slow_rotation_A" || n == "26_disturbed_phone_vibration_A" ||
+        n == "30_disturbed_stationary_magnet_C")
+      recs.push_back(r);
+  }
+  ASSERT_EQ(recs.size(), 3u);
+  eval::RunOptions opt;  // defaults: EKF#2, static gyro bias, double
+  const auto res = eval::evaluate_trials(recs, opt, 2);
+  // Bounds: the measured figures (README, "Accuracy") plus 0.1 degree.
+  EXPECT_LT(res[0].errors.total_rmse_deg, 5.90 /* measured 5.800 */);
+  EXPECT_LT(res[1].errors.total_rmse_deg, 6.35 /* measured 6.253 */);
+  EXPECT_LT(res[2].errors.total_rmse_deg, 7.19 /* measured 7.093 */);
+  // The float build agrees with the double build on real data.
+  opt.single_precision = true;
+  const auto res_f = eval::evaluate_trials(recs, opt, 2);
+  for (std::size_t i = 0; i < res.size(); ++i)
+    EXPECT_NEAR(res_f[i].errors.total_rmse_deg, res[i].errors.total_rmse_deg, 0.05) << res[i].name;
+}
+
+TEST(Broad, ShippedDefaultsAreTheTunerOutput) {
+  for (const char* f : {"ekf1", "ekf2"}) {
+    std::ifstream in(std::string(MIMU_SOURCE_DIR) + "/config/" + f + "_tuned.json");
+    ASSERT_TRUE(in) << f;
+    const auto tuned = nlohmann::json::parse(in);
+    EXPECT_EQ(tuned.at("params"), fusion::default_params(f)) << f;
+  }
+}
+
+TEST(Broad, EvalCommandPrintsTheDocumentedJson) {
+  if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
+  const std::string cmd = std::string(MIMU_CLI_PATH) + " eval -q --json --filter ekf2 " + kBroad +
+                          "/05_undisturbed_slow_rotation_with_breaks_B.hdf5";
+  std::unique_ptr<FILE, int (*)(FILE*)> p(popen(cmd.c_str(), "r"), pclose);
+  ASSERT_TRUE(p);
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p.get())) out.append(buf, n);
+  const auto j = nlohmann::json::parse(out);
+  EXPECT_EQ(j.at("filter"), "ekf2");
+  ASSERT_EQ(j.at("trials").size(), 1u);
+  const auto& t = j.at("trials")[0];
+  EXPECT_EQ(t.at("name"), "05_undisturbed_slow_rotation_with_breaks_B");
+  for (const char* k : {"total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg"}) {
+    EXPECT_GT(t.at(k).get<double>(), 0.0) << k;
+    EXPECT_TRUE(j.at("mean").contains(k)) << k;
+  }
+  EXPECT_GT(t.at("samples").get<int>(), 20000);
+}
+
+TEST(Broad, EvalCommandNamesAMissingFile) {
+  const std::string cmd = std::string(MIMU_CLI_PATH) + " eval -q /nonexistent/trial.hdf5 2>&1";
+  std::unique_ptr<FILE, int (*)(FILE*)> p(popen(cmd.c_str(), "r"), pclose);
+  ASSERT_TRUE(p);
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p.get())) out.append(buf, n);
+  EXPECT_NE(out.find("/nonexistent/trial.hdf5"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace mimu
