@@ -824,6 +824,7 @@ TEST_F(IoTest, EstimatesHdf5ReadBackWithTheCApi) {
     EXPECT_GE(a, 0) << name;
     const hid_t mt = H5Tcopy(H5T_C_S1);
     H5Tset_size(mt, kVariable);
+    H5Tset_cset(mt, H5T_CSET_UTF8);  // the writer stores UTF-8, as BROAD's `info`
     char* text = nullptr;
     EXPECT_GE(H5Aread(a, mt, &text), 0) << name;
     std::string out = text != nullptr ? text : "";
