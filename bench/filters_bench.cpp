@@ -24,9 +24,10 @@ std::vector<fusion::ImuSample<T>> make_stream(std::size_t n) {
   const double dt = 1.0 / 1000.0;
   for (std::size_t i = 0; i < n; ++i) {
     const double t = static_cast<double>(i) * dt;
-    const Eigen::Vector3d w(2.0 * std::sin(1.1 * t), 1.5 * std::cos(0.7 * t), 2.5 * std::sin(0.3 * t));
-    q = math::quat_normalized<double>(
-        math::quat_multiply<double>(q, math::quat_from_rotation_vector<double>(Eigen::Vector3d(w * dt))));
+    const Eigen::Vector3d w(2.0 * std::sin(1.1 * t), 1.5 * std::cos(0.7 * t),
+                            2.5 * std::sin(0.3 * t));
+    q = math::quat_normalized<double>(math::quat_multiply<double>(
+        q, math::quat_from_rotation_vector<double>(Eigen::Vector3d(w * dt))));
     auto& s = out[i];
     s.t_ns = static_cast<std::int64_t>(i) * 1'000'000;
     s.gyr = (w + 0.01 * Eigen::Vector3d(noise(rng), noise(rng), noise(rng))).cast<T>();
@@ -61,8 +62,9 @@ void register_filter_benchmarks() {
   if (done) return;
   done = true;
   for (const char* name : {"ekf1", "ekf2", "madgwick", "mahony"}) {
-    benchmark::RegisterBenchmark((std::string("update/") + name + "/double").c_str(),
-                                 [name](benchmark::State& s) { bm_filter_update<double>(s, name); });
+    benchmark::RegisterBenchmark(
+        (std::string("update/") + name + "/double").c_str(),
+        [name](benchmark::State& s) { bm_filter_update<double>(s, name); });
     benchmark::RegisterBenchmark((std::string("update/") + name + "/float").c_str(),
                                  [name](benchmark::State& s) { bm_filter_update<float>(s, name); });
   }

@@ -19,7 +19,9 @@ namespace {
 namespace fs = std::filesystem;
 const std::string kBroad = MIMU_BROAD_DIR;
 
-bool have_broad() { return fs::exists(kBroad + "/trials.json"); }
+bool have_broad() {
+  return fs::exists(kBroad + "/trials.json");
+}
 
 /// The 17 trials, read once for the whole suite.
 const std::vector<io::Recording>& all_trials() {
@@ -51,8 +53,12 @@ void expect_reproduces(const std::string& filter) {
   }
 }
 
-TEST(Broad, MadgwickReproducesPublishedFigures) { expect_reproduces("madgwick"); }
-TEST(Broad, MahonyReproducesPublishedFigures) { expect_reproduces("mahony"); }
+TEST(Broad, MadgwickReproducesPublishedFigures) {
+  expect_reproduces("madgwick");
+}
+TEST(Broad, MahonyReproducesPublishedFigures) {
+  expect_reproduces("mahony");
+}
 
 TEST(Broad, Ekf2RegressionOnTunedAndHeldOutTrials) {
   if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;

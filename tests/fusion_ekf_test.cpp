@@ -39,8 +39,9 @@ double max_error_deg(fusion::OrientationFilter<T>& f, const std::vector<testing:
   for (std::size_t i = 0; i < data.size(); ++i) {
     f.update(cast_sample<T>(data[i].sample));
     if (i >= skip)
-      worst = std::max(worst, math::quat_angle_between<double>(f.quaternion().template cast<double>(),
-                                                               data[i].q) * kDeg);
+      worst = std::max(worst, math::quat_angle_between<double>(
+                                  f.quaternion().template cast<double>(), data[i].q) *
+                                  kDeg);
   }
   return worst;
 }
@@ -54,7 +55,8 @@ TEST(Jacobians, PredictionJacobianMatchesNumericalDerivative) {
     Quatd qp = q, qm = q;
     qp[j] += h;
     qm[j] -= h;
-    const Quatd num = (math::quat_multiply<double>(qp, dq) - math::quat_multiply<double>(qm, dq)) / (2 * h);
+    const Quatd num =
+        (math::quat_multiply<double>(qp, dq) - math::quat_multiply<double>(qm, dq)) / (2 * h);
     EXPECT_TRUE(f.col(j).isApprox(num, 1e-8)) << "column " << j;
   }
 }
@@ -92,20 +94,27 @@ TYPED_TEST(FilterTyped, EveryFilterTracksExactMotion) {
 
 TYPED_TEST(FilterTyped, PaperEkfsConvergeFromIdentityToStaticOrientation) {
   const Quatd truth = math::quat_normalized<double>(Quatd(0.8, 0.3, -0.4, 0.33));
-  const auto data = testing::simulate(truth, [](double) { return Vec3d::Zero(); }, 20.0, 100.0);
+  const auto data = testing::simulate(
+      truth, [](double) { return Vec3d::Zero(); }, 20.0, 100.0);
   // The paper's start: identity, small P0 (section 4.3), with a process noise
   // large enough for the correction to act within seconds (the tuned defaults
   // start from the first sample and correct slowly on purpose).
-  const nlohmann::json ekf1 = {{"start_from_first_sample", false}, {"init_duration_s", 20.0},
-                               {"q_variance", 1e-4}, {"ra_variance", 0.01}, {"rm_variance", 0.01}, {"p0", 1e-3}};
-  const nlohmann::json ekf2 = {{"start_from_first_sample", false}, {"init_duration_s", 20.0},
-                               {"q", {{"variance", 1e-4}}}, {"ra_init", {{"variance", 0.01}}},
-                               {"rm_init", {{"variance", 0.01}}}, {"p0", 1e-3}};
+  const nlohmann::json ekf1 = {{"start_from_first_sample", false},
+                               {"init_duration_s", 20.0},
+                               {"q_variance", 1e-4},
+                               {"ra_variance", 0.01},
+                               {"rm_variance", 0.01},
+                               {"p0", 1e-3}};
+  const nlohmann::json ekf2 = {
+      {"start_from_first_sample", false}, {"init_duration_s", 20.0},
+      {"q", {{"variance", 1e-4}}},        {"ra_init", {{"variance", 0.01}}},
+      {"rm_init", {{"variance", 0.01}}},  {"p0", 1e-3}};
   for (const char* name : {"ekf1", "ekf2"}) {
     auto f = fusion::make_filter<TypeParam>(name, std::string(name) == "ekf1" ? ekf1 : ekf2);
     for (const auto& d : data) f->update(cast_sample<TypeParam>(d.sample));
-    EXPECT_LT(math::quat_angle_between<double>(f->quaternion().template cast<double>(), truth) * kDeg,
-              1.0)
+    EXPECT_LT(
+        math::quat_angle_between<double>(f->quaternion().template cast<double>(), truth) * kDeg,
+        1.0)
         << name;
   }
 }
@@ -123,13 +132,34 @@ TYPED_TEST(FilterTyped, BadSamplesAreFlaggedAndNeverReachTheState) {
     for (std::size_t i = 0; i < data.size(); ++i) {
       fusion::ImuSample<T> s = cast_sample<T>(data[i].sample);
       std::uint32_t expect = 0;
-      if (i == 1000) { s.gyr[0] = nan; expect = fusion::kFlagBadGyr; }
-      if (i == 1100) { s.acc[2] = inf; expect = fusion::kFlagBadAcc; }
-      if (i == 1200) { s.mag[1] = nan; expect = fusion::kFlagBadMag; }
-      if (i == 1300) { s.gyr[2] = T(1e6); expect = fusion::kFlagBadGyr; }
-      if (i == 1400) { s.t_ns -= 50'000'000; expect = fusion::kFlagBadTime; }  // backwards
-      if (i == 1500) { s.t_ns += 60'000'000'000; expect = fusion::kFlagBadTime; }  // jump
-      if (i == 1600) { s.acc.setZero(); expect = fusion::kFlagBadAcc; }
+      if (i == 1000) {
+        s.gyr[0] = nan;
+        expect = fusion::kFlagBadGyr;
+      }
+      if (i == 1100) {
+        s.acc[2] = inf;
+        expect = fusion::kFlagBadAcc;
+      }
+      if (i == 1200) {
+        s.mag[1] = nan;
+        expect = fusion::kFlagBadMag;
+      }
+      if (i == 1300) {
+        s.gyr[2] = T(1e6);
+        expect = fusion::kFlagBadGyr;
+      }
+      if (i == 1400) {
+        s.t_ns -= 50'000'000;
+        expect = fusion::kFlagBadTime;
+      }  // backwards
+      if (i == 1500) {
+        s.t_ns += 60'000'000'000;
+        expect = fusion::kFlagBadTime;
+      }  // jump
+      if (i == 1600) {
+        s.acc.setZero();
+        expect = fusion::kFlagBadAcc;
+      }
       f->update(s);
       clean->update(cast_sample<T>(data[i].sample));
       if (expect) {
@@ -140,7 +170,8 @@ TYPED_TEST(FilterTyped, BadSamplesAreFlaggedAndNeverReachTheState) {
       ASSERT_TRUE(q.allFinite()) << name << " sample " << i;
       if (i > 1700)
         worst_after = std::max(worst_after, math::quat_angle_between<double>(
-                                                q, clean->quaternion().template cast<double>()) * kDeg);
+                                                q, clean->quaternion().template cast<double>()) *
+                                                kDeg);
     }
     EXPECT_EQ(flagged, 7);
     // Each bad sample costs its own step only: the state stays with the clean run.
@@ -170,13 +201,13 @@ TEST(Ekf2, AdaptiveCovariancesFollowEquations10And13) {
   fusion::Ekf2Params p;
   p.init_duration_s = 0.1;
   fusion::Ekf2<double> f(p);
-  auto data = testing::simulate(math::identity_quat<double>(), [](double) { return Vec3d(0, 0, 2.0); },
-                                2.0, 100.0);
+  auto data = testing::simulate(
+      math::identity_quat<double>(), [](double) { return Vec3d(0, 0, 2.0); }, 2.0, 100.0);
   for (auto& d : data) f.update(d.sample);
   const auto st = f.internal_state();  // a copy: the next update changes it
   EXPECT_FALSE(st.initialising);
   EXPECT_NEAR(st.omega_bar_norm, 2.0, 1e-9);
-  EXPECT_NEAR(st.q_variance, p.q(2.0), 1e-15);                 // Eq. 10
+  EXPECT_NEAR(st.q_variance, p.q(2.0), 1e-15);                     // Eq. 10
   EXPECT_NEAR(st.ra_variance, p.ra(st.acc_residual_norm), 1e-12);  // Eq. 13
   // 2 rad/s is above rm_limit: Eq. 20 (inclination change) sets R^m.
   ASSERT_GT(2.0, p.rm_limit);
@@ -199,7 +230,8 @@ TEST(Params, JsonIsStrictAndNamesTheField) {
     EXPECT_NE(std::string(e.what()).find("ekf2.ra: unknown field 'varianse'"), std::string::npos)
         << e.what();
   }
-  EXPECT_THROW((void)fusion::make_filter<double>("ekf1", {{"q_variance", -1.0}}), fusion::ParamError);
+  EXPECT_THROW((void)fusion::make_filter<double>("ekf1", {{"q_variance", -1.0}}),
+               fusion::ParamError);
   EXPECT_THROW((void)fusion::make_filter<double>("mahony", {{"kp", "high"}}), fusion::ParamError);
   // Round trip of the defaults.
   for (const auto& n : fusion::filter_names())

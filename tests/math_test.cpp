@@ -25,8 +25,8 @@ TEST(Quaternion, ProductMatchesRotationComposition) {
     const V v(0.3, -1.2, 2.0);
     EXPECT_TRUE(rotate<double>(quat_multiply<double>(a, b), v)
                     .isApprox(rotate<double>(a, rotate<double>(b, v)), 1e-12));
-    EXPECT_TRUE((rotation_matrix<double>(a) * rotation_matrix<double>(a).transpose())
-                    .isIdentity(1e-12));
+    EXPECT_TRUE(
+        (rotation_matrix<double>(a) * rotation_matrix<double>(a).transpose()).isIdentity(1e-12));
     EXPECT_NEAR(rotation_matrix<double>(a).determinant(), 1.0, 1e-12);
   }
 }
@@ -43,7 +43,8 @@ TEST(Quaternion, LeftAndRightMatricesAreProducts) {
   const Q a = random_quat(rng), b = random_quat(rng);
   EXPECT_TRUE((quat_left_matrix<double>(a) * b).isApprox(quat_multiply<double>(a, b), 1e-12));
   EXPECT_TRUE((quat_right_matrix<double>(b) * a).isApprox(quat_multiply<double>(a, b), 1e-12));
-  EXPECT_TRUE(quat_multiply<double>(a, quat_conjugate<double>(a)).isApprox(identity_quat<double>()));
+  EXPECT_TRUE(
+      quat_multiply<double>(a, quat_conjugate<double>(a)).isApprox(identity_quat<double>()));
 }
 
 TEST(Quaternion, RotationVectorRoundTrip) {
@@ -58,13 +59,15 @@ TEST(Quaternion, FromRotationMatrixInvertsRotationMatrix) {
   std::mt19937 rng(3);
   for (int i = 0; i < 200; ++i) {
     const Q q = random_quat(rng);
-    EXPECT_LT(quat_angle_between<double>(quat_from_rotation_matrix<double>(rotation_matrix<double>(q)), q),
+    EXPECT_LT(quat_angle_between<double>(
+                  quat_from_rotation_matrix<double>(rotation_matrix<double>(q)), q),
               1e-9);
   }
   // The near-180-degree branches.
   for (const Q& q : {Q(0, 1, 0, 0), Q(0, 0, 1, 0), Q(0, 0, 0, 1), Q(1e-9, 0.6, 0.8, 0)}) {
     const Q u = quat_normalized<double>(q);
-    EXPECT_LT(quat_angle_between<double>(quat_from_rotation_matrix<double>(rotation_matrix<double>(u)), u),
+    EXPECT_LT(quat_angle_between<double>(
+                  quat_from_rotation_matrix<double>(rotation_matrix<double>(u)), u),
               1e-7);
   }
 }
@@ -97,9 +100,12 @@ TEST(Euler, GimbalLockIsFinite) {
 TEST(Frames, EnuToNedAndNwu) {
   const Q id = identity_quat<double>();
   // Earth axes: east in ENU is (0,1,0) in NED and (0,-1,0) in NWU.
-  EXPECT_TRUE(rotate<double>(enu_to_frame<double>(EarthFrame::kNed), V(1, 0, 0)).isApprox(V(0, 1, 0)));
-  EXPECT_TRUE(rotate<double>(enu_to_frame<double>(EarthFrame::kNed), V(0, 0, 1)).isApprox(V(0, 0, -1)));
-  EXPECT_TRUE(rotate<double>(enu_to_frame<double>(EarthFrame::kNwu), V(1, 0, 0)).isApprox(V(0, -1, 0)));
+  EXPECT_TRUE(
+      rotate<double>(enu_to_frame<double>(EarthFrame::kNed), V(1, 0, 0)).isApprox(V(0, 1, 0)));
+  EXPECT_TRUE(
+      rotate<double>(enu_to_frame<double>(EarthFrame::kNed), V(0, 0, 1)).isApprox(V(0, 0, -1)));
+  EXPECT_TRUE(
+      rotate<double>(enu_to_frame<double>(EarthFrame::kNwu), V(1, 0, 0)).isApprox(V(0, -1, 0)));
   EXPECT_TRUE(express_in_frame<double>(id, EarthFrame::kEnu).isApprox(id));
   EXPECT_EQ(parse_earth_frame("ned"), EarthFrame::kNed);
   EXPECT_FALSE(parse_earth_frame("xyz").has_value());

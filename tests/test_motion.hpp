@@ -21,7 +21,9 @@ struct TruthSample {
 };
 
 /// Earth field of Berlin-like dip (about 67 degrees), in uT, ENU.
-inline Vec3d earth_field() { return Vec3d(0.0, 19.0, -45.0); }
+inline Vec3d earth_field() {
+  return Vec3d(0.0, 19.0, -45.0);
+}
 
 /// Rotation at a body rate omega(t) (rad/s, sensor frame), integrated exactly
 /// per step (constant rate within a step), sampled at `rate_hz`.
@@ -39,8 +41,9 @@ std::vector<TruthSample> simulate(const Quatd& q0, RateFn omega, double duration
     const double t = static_cast<double>(i) * dt;
     // Rate held over [t - dt, t]; the sample carries the rate at t.
     const Vec3d w = omega(t);
-    if (i > 0) q = math::quat_normalized<double>(math::quat_multiply<double>(
-                   q, math::quat_from_rotation_vector<double>(Vec3d(0.5 * (w + omega(t - dt)) * dt))));
+    if (i > 0)
+      q = math::quat_normalized<double>(math::quat_multiply<double>(
+          q, math::quat_from_rotation_vector<double>(Vec3d(0.5 * (w + omega(t - dt)) * dt))));
     TruthSample& ts = out[i];
     ts.q = q;
     ts.sample.t_ns = static_cast<std::int64_t>(std::llround(t * 1e9));

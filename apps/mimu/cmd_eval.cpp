@@ -1,13 +1,14 @@
 // mimu eval: BROAD's error figures per trial, per group and on average.
 #include <fmt/format.h>
 
+#include <unistd.h>
 #include <filesystem>
 #include <iostream>
 #include <set>
-#include <unistd.h>
 
 #include "commands.hpp"
 #include "mimu/eval/benchmark.hpp"
+#include "mimu/eval/metrics.hpp"
 
 namespace mimu::cli {
 
@@ -19,7 +20,38 @@ struct EvalArgs {
   bool json = false;
   std::string split = "all";
   bool quiet = false;
+  bool table2 = false;
 };
+
+/// The paper's Table 2 over all input trials pooled (its "multiple test
+/// sequences"), over samples with a reference.
+void print_table2(const std::vector<io::Recording>& recs, const eval::RunOptions& opt) {
+  std::vector<Eigen::Vector4d> est, ref;
+  std::vector<Eigen::Vector3d> gyr;
+  double rate = 0;
+  for (const auto& r : recs) {
+    const auto e = eval::run_filter(r, opt);
+    est.insert(est.end(), e.quat.begin(), e.quat.end());
+    ref.insert(ref.end(), r.ref_quat.begin(), r.ref_quat.end());
+    gyr.insert(gyr.end(), r.gyr.begin(), r.gyr.end());
+    rate = r.sampling_rate_hz;
+  }
+  const eval::Table2Options t2opt;
+  const auto t = eval::table2_bands(est, ref, gyr, rate, t2opt);
+  fmt::print(
+      "\nTable 2 (ZXY Euler error band holding {:.0f} % of samples, deg; rest < {} deg/s, "
+      "fast > {} deg/s)\n",
+      t2opt.coverage * 100, t2opt.rest_below_dps, t2opt.fast_above_dps);
+  fmt::print("{:<12} {:>10} {:>10} {:>10}\n", "", "at rest", "slow", "fast");
+  fmt::print("{:<12} {:>10.2f} {:>10.2f} {:>10.2f}\n", "yaw", t.rest.yaw_deg, t.slow.yaw_deg,
+             t.fast.yaw_deg);
+  fmt::print("{:<12} {:>10.2f} {:>10.2f} {:>10.2f}\n", "pitch", t.rest.pitch_deg, t.slow.pitch_deg,
+             t.fast.pitch_deg);
+  fmt::print("{:<12} {:>10.2f} {:>10.2f} {:>10.2f}\n", "roll", t.rest.roll_deg, t.slow.roll_deg,
+             t.fast.roll_deg);
+  fmt::print("{:<12} {:>10} {:>10} {:>10}\n", "samples", t.rest.samples, t.slow.samples,
+             t.fast.samples);
+}
 
 nlohmann::json errors_json(const eval::BroadErrors& e) {
   return {{"total_rmse_deg", e.total_rmse_deg},
@@ -41,9 +73,8 @@ std::vector<eval::TrialResult> subset(const std::vector<eval::TrialResult>& all,
 }
 
 void run_eval(const EvalArgs& a) {
-  std::vector<std::string> files =
-      eval::expand_inputs(a.inputs.empty() ? std::vector<std::string>{default_broad_dir()}
-                                           : a.inputs);
+  std::vector<std::string> files = eval::expand_inputs(
+      a.inputs.empty() ? std::vector<std::string>{default_broad_dir()} : a.inputs);
   if (a.split != "all") {
     const auto& keep =
         a.split == "tune" ? eval::broad_tuning_trials() : eval::broad_holdout_trials();
@@ -57,7 +88,8 @@ void run_eval(const EvalArgs& a) {
   const auto recs = read_recordings(files, progress);
   for (const auto& r : recs)
     if (!r.has_reference())
-      throw std::runtime_error(r.source + ": no reference orientation (opt_quat) to evaluate against");
+      throw std::runtime_error(r.source +
+                               ": no reference orientation (opt_quat) to evaluate against");
   const auto results = eval::evaluate_trials(recs, opt, 2, [&](std::size_t d, std::size_t n) {
     if (progress) fmt::print(stderr, "\r{} {}/{} trials\x1b[K", opt.filter, d, n);
   });
@@ -94,14 +126,14 @@ void run_eval(const EvalArgs& a) {
       for (const auto& g : it->second)
         if (seen.insert(g).second) names.push_back(g);
     }
-    fmt::print("\n{:<48} {:>8} {:>8} {:>8} {:>8}\n", "group (mean of trials)", "total",
-               "heading", "incl", "trials");
+    fmt::print("\n{:<48} {:>8} {:>8} {:>8} {:>8}\n", "group (mean of trials)", "total", "heading",
+               "incl", "trials");
     for (const auto& g : names) {
       std::vector<eval::TrialResult> members;
       for (const auto& r : results) {
         auto it = groups.find(r.name);
-        if (it != groups.end() && std::find(it->second.begin(), it->second.end(), g) !=
-                                      it->second.end())
+        if (it != groups.end() &&
+            std::find(it->second.begin(), it->second.end(), g) != it->second.end())
           members.push_back(r);
       }
       auto m = eval::mean_errors(members);
@@ -120,6 +152,7 @@ void run_eval(const EvalArgs& a) {
     print_row("tuning split (tuned on)", mt);
     print_row("held-out split (not tuned on)", mh);
   }
+  if (a.table2) print_table2(recs, opt);
 }
 
 }  // namespace
@@ -136,6 +169,8 @@ void add_eval_command(CLI::App& app) {
       ->check(CLI::IsMember({"all", "tune", "holdout"}))
       ->capture_default_str();
   cmd->add_flag("-q,--quiet", args->quiet, "No progress on stderr");
+  cmd->add_flag("--table2", args->table2,
+                "Also print the paper's Table 2 (95 % ZXY Euler error bands: rest, slow, fast)");
   cmd->callback([args] { run_eval(*args); });
 }
 

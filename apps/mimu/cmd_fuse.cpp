@@ -2,9 +2,9 @@
 #include <fmt/format.h>
 
 #include "commands.hpp"
+#include "mimu/fusion/sample.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/writers.hpp"
-#include "mimu/fusion/sample.hpp"
 
 namespace mimu::cli {
 

@@ -21,7 +21,8 @@ struct TuneArgs {
   bool swap = false;
 };
 
-std::vector<io::Recording> load_split(const std::string& dir, const std::vector<std::string>& names) {
+std::vector<io::Recording> load_split(const std::string& dir,
+                                      const std::vector<std::string>& names) {
   std::vector<std::string> files;
   for (const auto& n : names) files.push_back(dir + "/" + n + ".hdf5");
   return read_recordings(files, false);
@@ -43,8 +44,9 @@ void run_tune(const TuneArgs& a) {
   opt.max_sweeps = a.max_sweeps;
   fmt::print(stderr, "tuning {} on {} trials ({} split)\n", base.filter, tune_recs.size(),
              a.swap ? "held-out" : "tuning");
-  const auto res = eval::tune_filter(tune_recs, base, eval::default_tuned_parameters(base.filter),
-                                     opt, [](const std::string& l) { fmt::print(stderr, "{}\n", l); });
+  const auto res =
+      eval::tune_filter(tune_recs, base, eval::default_tuned_parameters(base.filter), opt,
+                        [](const std::string& l) { fmt::print(stderr, "{}\n", l); });
   eval::RunOptions best = base;
   best.params = res.params;
   const auto hold_before = eval::mean_errors(eval::evaluate_trials(hold_recs, base));

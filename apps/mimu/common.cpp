@@ -80,6 +80,8 @@ std::vector<io::Recording> read_recordings(const std::vector<std::string>& files
   return recs;
 }
 
-std::string default_broad_dir() { return MIMU_DEFAULT_BROAD_DIR; }
+std::string default_broad_dir() {
+  return MIMU_DEFAULT_BROAD_DIR;
+}
 
 }  // namespace mimu::cli

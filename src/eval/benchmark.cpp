@@ -38,7 +38,9 @@ std::vector<std::string> expand_inputs(const std::vector<std::string>& inputs) {
   return out;
 }
 
-std::string trial_name(const std::string& path) { return fs::path(path).stem().string(); }
+std::string trial_name(const std::string& path) {
+  return fs::path(path).stem().string();
+}
 
 std::vector<TrialResult> evaluate_trials(
     const std::vector<io::Recording>& recs, const RunOptions& opt, int threads,
@@ -108,20 +110,23 @@ std::map<std::string, std::vector<std::string>> read_trial_groups(const std::str
 
 const std::vector<std::string>& broad_tuning_trials() {
   static const std::vector<std::string> t = {
-      "01_undisturbed_slow_rotation_A",         "06_undisturbed_fast_rotation_A",
-      "10_undisturbed_slow_translation_A",      "15_undisturbed_fast_translation_A",
-      "21_undisturbed_fast_combined",           "24_disturbed_tapping_A",
-      "28_disturbed_stationary_magnet_A",       "32_disturbed_attached_magnet_1cm",
+      "01_undisturbed_slow_rotation_A",    "06_undisturbed_fast_rotation_A",
+      "10_undisturbed_slow_translation_A", "15_undisturbed_fast_translation_A",
+      "21_undisturbed_fast_combined",      "24_disturbed_tapping_A",
+      "28_disturbed_stationary_magnet_A",  "32_disturbed_attached_magnet_1cm",
       "36_disturbed_attached_magnet_5cm"};
   return t;
 }
 
 const std::vector<std::string>& broad_holdout_trials() {
-  static const std::vector<std::string> t = {
-      "03_undisturbed_slow_rotation_C",        "05_undisturbed_slow_rotation_with_breaks_B",
-      "09_undisturbed_fast_rotation_with_breaks_B", "12_undisturbed_slow_translation_C",
-      "18_undisturbed_fast_translation_with_breaks_B", "26_disturbed_phone_vibration_A",
-      "30_disturbed_stationary_magnet_C",      "34_disturbed_attached_magnet_3cm"};
+  static const std::vector<std::string> t = {"03_undisturbed_slow_rotation_C",
+                                             "05_undisturbed_slow_rotation_with_breaks_B",
+                                             "09_undisturbed_fast_rotation_with_breaks_B",
+                                             "12_undisturbed_slow_translation_C",
+                                             "18_undisturbed_fast_translation_with_breaks_B",
+                                             "26_disturbed_phone_vibration_A",
+                                             "30_disturbed_stationary_magnet_C",
+                                             "34_disturbed_attached_magnet_3cm"};
   return t;
 }
 

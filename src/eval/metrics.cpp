@@ -12,13 +12,15 @@ namespace mimu::eval {
 namespace {
 constexpr double kRadToDeg = 180.0 / M_PI;
 
-double clamp_unit(double x) { return std::clamp(x, -1.0, 1.0); }
+double clamp_unit(double x) {
+  return std::clamp(x, -1.0, 1.0);
+}
 
 /// Symmetric band holding `coverage` of |values| (nearest-rank percentile).
 double band(std::vector<double>& v, double coverage) {
   if (v.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(
-      std::ceil(coverage * static_cast<double>(v.size())) - 1.0);
+  const auto k =
+      static_cast<std::size_t>(std::ceil(coverage * static_cast<double>(v.size())) - 1.0);
   const auto idx = std::min(k, v.size() - 1);
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(idx), v.end());
   return v[idx];

@@ -35,8 +35,7 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
     s.gyr = gyr.cast<T>();
     s.acc = acc.cast<T>();
     s.has_mag = opt.use_magnetometer && !rec.mag[i].array().isNaN().all();
-    if (s.has_mag && skip_repeats && i > 0 && rec.mag[i] == rec.mag[i - 1])
-      s.has_mag = false;
+    if (s.has_mag && skip_repeats && i > 0 && rec.mag[i] == rec.mag[i - 1]) s.has_mag = false;
     s.mag = mag.cast<T>();
     if (use_bias) {
       const T dt = i == 0 ? T(0) : T(static_cast<double>(s.t_ns - prev_t) * 1e-9);

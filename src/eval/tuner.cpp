@@ -12,18 +12,28 @@ using nlohmann::json;
 
 std::vector<TunedParameter> default_tuned_parameters(const std::string& filter) {
   if (filter == "ekf1")
-    return {{"/q_variance", 1e-9, 1e-2},     {"/ra_variance", 1e-4, 1e3},
-            {"/rm_variance", 1e-4, 1e3},     {"/init_duration_s", 0.05, 20.0},
+    return {{"/q_variance", 1e-9, 1e-2},
+            {"/ra_variance", 1e-4, 1e3},
+            {"/rm_variance", 1e-4, 1e3},
+            {"/init_duration_s", 0.05, 20.0},
             {"/p0", 1e-8, 1.0}};
   if (filter == "ekf2")
-    return {{"/q/variance", 1e-10, 1e-2},     {"/q/scale", 1e-10, 1e-1},
-            {"/q/threshold", 1e-3, 10.0},     {"/ra/variance", 1e-4, 1e3},
-            {"/ra/scale", 1e-3, 1e5},         {"/ra/threshold", 1e-4, 1.0},
-            {"/rm_residual/variance", 1e-4, 1e3}, {"/rm_residual/scale", 1e-3, 1e5},
-            {"/rm_residual/threshold", 1e-4, 1.0}, {"/rm_inclination/variance", 1e-4, 1e3},
-            {"/rm_inclination/scale", 1e-2, 1e6}, {"/rm_inclination/threshold", 1e-5, 0.5},
-            {"/rm_limit", 0.05, 20.0},            {"/ra_init/variance", 1e-4, 1e3},
-            {"/rm_init/variance", 1e-4, 1e3},     {"/init_duration_s", 0.05, 20.0},
+    return {{"/q/variance", 1e-10, 1e-2},
+            {"/q/scale", 1e-10, 1e-1},
+            {"/q/threshold", 1e-3, 10.0},
+            {"/ra/variance", 1e-4, 1e3},
+            {"/ra/scale", 1e-3, 1e5},
+            {"/ra/threshold", 1e-4, 1.0},
+            {"/rm_residual/variance", 1e-4, 1e3},
+            {"/rm_residual/scale", 1e-3, 1e5},
+            {"/rm_residual/threshold", 1e-4, 1.0},
+            {"/rm_inclination/variance", 1e-4, 1e3},
+            {"/rm_inclination/scale", 1e-2, 1e6},
+            {"/rm_inclination/threshold", 1e-5, 0.5},
+            {"/rm_limit", 0.05, 20.0},
+            {"/ra_init/variance", 1e-4, 1e3},
+            {"/rm_init/variance", 1e-4, 1e3},
+            {"/init_duration_s", 0.05, 20.0},
             {"/p0", 1e-8, 1.0}};
   if (filter == "madgwick") return {{"/beta", 1e-4, 2.0}};
   if (filter == "mahony") return {{"/kp", 1e-3, 10.0}, {"/ki", 1e-6, 1.0}};
@@ -70,7 +80,8 @@ TuneResult tune_filter(const std::vector<io::Recording>& recs, const RunOptions&
           best = v;
           params = p;
           improved = true;
-          if (log) log(fmt::format("sweep {} {} = {:.6g}: {:.4f} deg", sweep + 1, tp.pointer, cand, v));
+          if (log)
+            log(fmt::format("sweep {} {} = {:.6g}: {:.4f} deg", sweep + 1, tp.pointer, cand, v));
           break;
         }
       }

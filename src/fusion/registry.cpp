@@ -160,8 +160,10 @@ StaticGyroBiasParams gyro_bias_params_from_json(const json& j) {
 }
 
 json to_json(const Ekf1Params& p) {
-  return {{"q_variance", p.q_variance},   {"ra_variance", p.ra_variance},
-          {"rm_variance", p.rm_variance}, {"p0", p.p0},
+  return {{"q_variance", p.q_variance},
+          {"ra_variance", p.ra_variance},
+          {"rm_variance", p.rm_variance},
+          {"p0", p.p0},
           {"init_duration_s", p.init_duration_s},
           {"start_from_first_sample", p.start_from_first_sample}};
 }
@@ -191,8 +193,10 @@ json to_json(const MahonyParams& p) {
 }
 
 json to_json(const StaticGyroBiasParams& p) {
-  return {{"max_duration_s", p.max_duration_s}, {"min_duration_s", p.min_duration_s},
-          {"gyr_threshold", p.gyr_threshold},   {"acc_threshold", p.acc_threshold},
+  return {{"max_duration_s", p.max_duration_s},
+          {"min_duration_s", p.min_duration_s},
+          {"gyr_threshold", p.gyr_threshold},
+          {"acc_threshold", p.acc_threshold},
           {"motion_samples", p.motion_samples}};
 }
 
@@ -201,8 +205,8 @@ json default_params(const std::string& name) {
   if (name == "ekf2") return to_json(Ekf2Params{});
   if (name == "madgwick") return to_json(MadgwickParams{});
   if (name == "mahony") return to_json(MahonyParams{});
-  throw ParamError(fmt::format("unknown filter '{}' (known: {})", name,
-                               fmt::join(filter_names(), ", ")));
+  throw ParamError(
+      fmt::format("unknown filter '{}' (known: {})", name, fmt::join(filter_names(), ", ")));
 }
 
 template <typename T>
@@ -211,8 +215,8 @@ std::unique_ptr<OrientationFilter<T>> make_filter(const std::string& name, const
   if (name == "ekf2") return std::make_unique<Ekf2<T>>(ekf2_params_from_json(params));
   if (name == "madgwick") return std::make_unique<Madgwick<T>>(madgwick_params_from_json(params));
   if (name == "mahony") return std::make_unique<Mahony<T>>(mahony_params_from_json(params));
-  throw ParamError(fmt::format("unknown filter '{}' (known: {})", name,
-                               fmt::join(filter_names(), ", ")));
+  throw ParamError(
+      fmt::format("unknown filter '{}' (known: {})", name, fmt::join(filter_names(), ", ")));
 }
 
 template std::unique_ptr<OrientationFilter<float>> make_filter<float>(const std::string&,

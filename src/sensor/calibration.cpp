@@ -51,7 +51,8 @@ Eigen::Vector3d vector_field(const json& j, const std::string& where) {
   Eigen::Vector3d v;
   for (int i = 0; i < 3; ++i) {
     const json& e = j[static_cast<size_t>(i)];
-    if (!e.is_number()) throw std::runtime_error(fmt::format("{}[{}]: expected a number", where, i));
+    if (!e.is_number())
+      throw std::runtime_error(fmt::format("{}[{}]: expected a number", where, i));
     v[i] = e.get<double>();
   }
   return v;
@@ -76,8 +77,8 @@ AxisCalibration axis_from_json(const json& root, const char* key, const std::str
 json axis_to_json(const AxisCalibration& a) {
   json s = json::array();
   for (int r = 0; r < 3; ++r)
-    s.push_back({a.scale_misalignment()(r, 0), a.scale_misalignment()(r, 1),
-                 a.scale_misalignment()(r, 2)});
+    s.push_back(
+        {a.scale_misalignment()(r, 0), a.scale_misalignment()(r, 1), a.scale_misalignment()(r, 2)});
   return {{"S", s}, {"b", {a.bias()[0], a.bias()[1], a.bias()[2]}}};
 }
 
@@ -96,7 +97,8 @@ NodeCalibration read_calibration_json(const std::string& path) {
   NodeCalibration cal;
   try {
     if (root.contains("node_id")) cal.node_id = root.at("node_id").get<std::uint32_t>();
-    if (root.contains("sensor_model")) cal.sensor_model = root.at("sensor_model").get<std::string>();
+    if (root.contains("sensor_model"))
+      cal.sensor_model = root.at("sensor_model").get<std::string>();
     if (root.contains("date")) cal.date = root.at("date").get<std::string>();
     if (root.contains("temperature_c") && !root.at("temperature_c").is_null()) {
       cal.temperature_c = root.at("temperature_c").get<double>();

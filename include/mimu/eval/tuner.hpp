@@ -26,9 +26,9 @@ struct TunedParameter {
 std::vector<TunedParameter> default_tuned_parameters(const std::string& filter);
 
 struct TuneOptions {
-  int max_sweeps = 12;         // passes over all parameters
-  double initial_step = 2.0;   // multiplicative (log scale) or fraction of range
-  double min_step = 1.08;      // stop when the step has shrunk below this
+  int max_sweeps = 12;        // passes over all parameters
+  double initial_step = 2.0;  // multiplicative (log scale) or fraction of range
+  double min_step = 1.08;     // stop when the step has shrunk below this
   int threads = 2;
 };
 

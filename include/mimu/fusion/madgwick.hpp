@@ -17,10 +17,10 @@
 namespace mimu::fusion {
 
 struct MadgwickParams {
-  double beta = 0.12;          // gradient-descent gain (BROAD's best single value)
-  bool original_form = true;   // keep the original code's half-field slip
+  double beta = 0.12;         // gradient-descent gain (BROAD's best single value)
+  bool original_form = true;  // keep the original code's half-field slip
   bool start_from_first_sample = true;
-  bool broad_start = true;     // BROAD's start recipe (reference/README) instead of TRIAD
+  bool broad_start = true;  // BROAD's start recipe (reference/README) instead of TRIAD
 };
 
 /// BROAD's start (shared/data/broad/README.md): z = acc, x = (z x -mag) x z,
@@ -121,7 +121,7 @@ class Madgwick final : public OrientationFilter<T> {
         // it, its horizontal part put on north.
         const Vec3<T> h = math::rotate(q_, m);
         T bx2 = std::sqrt(h[0] * h[0] + h[1] * h[1]);  // "2 b_x" in the original
-        T bz2 = h[2];                                    // "2 b_z" in the original
+        T bz2 = h[2];                                  // "2 b_z" in the original
         if (!p_.original_form) {
           bx2 *= T(2);
           bz2 *= T(2);

@@ -71,10 +71,9 @@ class Mahony final : public OrientationFilter<T> {
     }
     const Vec3<T> hw = w * (T(0.5) * g.dt);
     const T q0 = q_[0], q1 = q_[1], q2 = q_[2], q3 = q_[3];
-    q_ = math::quat_normalized(Quat<T>(q0 + (-q1 * hw[0] - q2 * hw[1] - q3 * hw[2]),
-                                       q1 + (q0 * hw[0] + q2 * hw[2] - q3 * hw[1]),
-                                       q2 + (q0 * hw[1] - q1 * hw[2] + q3 * hw[0]),
-                                       q3 + (q0 * hw[2] + q1 * hw[1] - q2 * hw[0])));
+    q_ = math::quat_normalized(Quat<T>(
+        q0 + (-q1 * hw[0] - q2 * hw[1] - q3 * hw[2]), q1 + (q0 * hw[0] + q2 * hw[2] - q3 * hw[1]),
+        q2 + (q0 * hw[1] - q1 * hw[2] + q3 * hw[0]), q3 + (q0 * hw[2] + q1 * hw[1] - q2 * hw[0])));
   }
 
  private:

@@ -50,8 +50,8 @@ nlohmann::json to_json(const MadgwickParams& p);
 nlohmann::json to_json(const MahonyParams& p);
 nlohmann::json to_json(const StaticGyroBiasParams& p);
 
-extern template std::unique_ptr<OrientationFilter<float>> make_filter<float>(
-    const std::string&, const nlohmann::json&);
+extern template std::unique_ptr<OrientationFilter<float>> make_filter<float>(const std::string&,
+                                                                             const nlohmann::json&);
 extern template std::unique_ptr<OrientationFilter<double>> make_filter<double>(
     const std::string&, const nlohmann::json&);
 

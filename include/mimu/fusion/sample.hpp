@@ -15,7 +15,7 @@ using math::Vec3;
 /// has_mag says whether this step carries a magnetometer reading.
 template <typename T>
 struct ImuSample {
-  std::int64_t t_ns = 0;  // monotonic timestamp, nanoseconds
+  std::int64_t t_ns = 0;          // monotonic timestamp, nanoseconds
   Vec3<T> gyr = Vec3<T>::Zero();  // rad/s
   Vec3<T> acc = Vec3<T>::Zero();  // m/s^2 (specific force; points up at rest)
   Vec3<T> mag = Vec3<T>::Zero();  // uT (any consistent unit; only direction and norm ratios matter)
@@ -25,18 +25,18 @@ struct ImuSample {
 /// Per-update flags, a bit set (x-io Fusion style: what happened this step).
 enum SampleFlag : std::uint32_t {
   kFlagNone = 0,
-  kFlagBadTime = 1u << 0,   // non-monotonic or absurd time step: sample not used
-  kFlagBadGyr = 1u << 1,    // NaN/Inf/out-of-range gyro: sample not used
-  kFlagBadAcc = 1u << 2,    // NaN/Inf/out-of-range/zero accelerometer: no tilt correction
-  kFlagBadMag = 1u << 3,    // NaN/Inf/out-of-range/zero magnetometer: no heading correction
-  kFlagAccUsed = 1u << 4,   // accelerometer correction applied
-  kFlagMagUsed = 1u << 5,   // magnetometer correction applied
+  kFlagBadTime = 1u << 0,       // non-monotonic or absurd time step: sample not used
+  kFlagBadGyr = 1u << 1,        // NaN/Inf/out-of-range gyro: sample not used
+  kFlagBadAcc = 1u << 2,        // NaN/Inf/out-of-range/zero accelerometer: no tilt correction
+  kFlagBadMag = 1u << 3,        // NaN/Inf/out-of-range/zero magnetometer: no heading correction
+  kFlagAccUsed = 1u << 4,       // accelerometer correction applied
+  kFlagMagUsed = 1u << 5,       // magnetometer correction applied
   kFlagInitialising = 1u << 6,  // inside the initialisation period
   kFlagMagRejected = 1u << 7,   // magnetometer seen as disturbed and not used
   kFlagAccRejected = 1u << 8,   // accelerometer seen as disturbed and not used
   kFlagRest = 1u << 9,          // the sensor is judged at rest
-  kFlagMagDisturbedNorm = 1u << 10,  // reason: field norm off the learned reference
-  kFlagMagDisturbedDip = 1u << 11,   // reason: dip angle off the learned reference
+  kFlagMagDisturbedNorm = 1u << 10,        // reason: field norm off the learned reference
+  kFlagMagDisturbedDip = 1u << 11,         // reason: dip angle off the learned reference
   kFlagMagDisturbedInnovation = 1u << 12,  // reason: heading innovation too large
 };
 
@@ -45,11 +45,11 @@ enum SampleFlag : std::uint32_t {
 /// a magnet next to the sensor stays well below 5 mT).
 template <typename T>
 struct InputLimits {
-  T max_gyr = T(50);       // rad/s (2865 deg/s)
-  T max_acc = T(500);      // m/s^2 (51 g)
-  T max_mag = T(5000);     // uT
-  T max_dt = T(0.5);       // s: a longer gap is a dropout, not a step to integrate
-  int resync_after = 3;    // consecutive bad time steps that mean the clock jumped
+  T max_gyr = T(50);     // rad/s (2865 deg/s)
+  T max_acc = T(500);    // m/s^2 (51 g)
+  T max_mag = T(5000);   // uT
+  T max_dt = T(0.5);     // s: a longer gap is a dropout, not a step to integrate
+  int resync_after = 3;  // consecutive bad time steps that mean the clock jumped
 };
 
 /// Validates a sample and turns timestamps into a step dt, the same way for
@@ -63,10 +63,10 @@ class InputGate {
   struct Result {
     std::uint32_t flags = kFlagNone;
     T dt = T(0);
-    bool use_gyr = false;   // gyro usable and dt valid: predict
+    bool use_gyr = false;  // gyro usable and dt valid: predict
     bool use_acc = false;
     bool use_mag = false;
-    bool first = false;     // first valid sample since reset
+    bool first = false;  // first valid sample since reset
   };
 
   explicit InputGate(InputLimits<T> limits = {}) : limits_(limits) {}

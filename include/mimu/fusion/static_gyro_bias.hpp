@@ -13,11 +13,11 @@
 namespace mimu::fusion {
 
 struct StaticGyroBiasParams {
-  double max_duration_s = 60.0;   // stop averaging after this much rest (BROAD rests >= 26 s)
-  double min_duration_s = 1.0;    // less rest than this: no bias is estimated
-  double gyr_threshold = 0.05;    // rad/s: |gyr - mean| above this is motion
-  double acc_threshold = 0.5;     // m/s^2: | |a| - mean |a| | above this is motion
-  int motion_samples = 3;         // consecutive motion samples that end the rest
+  double max_duration_s = 60.0;  // stop averaging after this much rest (BROAD rests >= 26 s)
+  double min_duration_s = 1.0;   // less rest than this: no bias is estimated
+  double gyr_threshold = 0.05;   // rad/s: |gyr - mean| above this is motion
+  double acc_threshold = 0.5;    // m/s^2: | |a| - mean |a| | above this is motion
+  int motion_samples = 3;        // consecutive motion samples that end the rest
 };
 
 template <typename T>

@@ -18,9 +18,9 @@ class IoError : public std::runtime_error {
 };
 
 struct Recording {
-  std::string source;             // the file it was read from
-  std::string info;               // free text (BROAD's `info` attribute)
-  double sampling_rate_hz = 0.0;  // nominal rate
+  std::string source;                 // the file it was read from
+  std::string info;                   // free text (BROAD's `info` attribute)
+  double sampling_rate_hz = 0.0;      // nominal rate
   std::vector<std::int64_t> time_ns;  // per sample, from the file or from the rate
   std::vector<Eigen::Vector3d> gyr;   // rad/s
   std::vector<Eigen::Vector3d> acc;   // m/s^2
@@ -40,9 +40,9 @@ struct Estimates {
   std::string filter;
   std::string frame = "enu";
   std::vector<std::int64_t> time_ns;
-  std::vector<Eigen::Vector4d> quat;        // [w, x, y, z]
-  std::vector<Eigen::Vector3d> euler_zxy;   // yaw, pitch, roll in degrees
-  std::vector<std::uint32_t> flags;         // fusion::SampleFlag bits
+  std::vector<Eigen::Vector4d> quat;       // [w, x, y, z]
+  std::vector<Eigen::Vector3d> euler_zxy;  // yaw, pitch, roll in degrees
+  std::vector<std::uint32_t> flags;        // fusion::SampleFlag bits
   std::size_t size() const { return quat.size(); }
 };
 

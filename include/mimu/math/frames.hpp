@@ -22,9 +22,12 @@ inline std::optional<EarthFrame> parse_earth_frame(std::string_view s) {
 
 inline const char* earth_frame_name(EarthFrame f) {
   switch (f) {
-    case EarthFrame::kEnu: return "enu";
-    case EarthFrame::kNed: return "ned";
-    case EarthFrame::kNwu: return "nwu";
+    case EarthFrame::kEnu:
+      return "enu";
+    case EarthFrame::kNed:
+      return "ned";
+    case EarthFrame::kNwu:
+      return "nwu";
   }
   return "?";
 }
@@ -34,11 +37,14 @@ template <typename T>
 Quat<T> enu_to_frame(EarthFrame f) {
   const T h = T(std::sqrt(0.5));
   switch (f) {
-    case EarthFrame::kEnu: return identity_quat<T>();
+    case EarthFrame::kEnu:
+      return identity_quat<T>();
     // NED = (y, x, -z) of ENU: 180 degrees about (1, 1, 0)/sqrt(2).
-    case EarthFrame::kNed: return Quat<T>(T(0), h, h, T(0));
+    case EarthFrame::kNed:
+      return Quat<T>(T(0), h, h, T(0));
     // NWU = (y, -x, z) of ENU: -90 degrees about z.
-    case EarthFrame::kNwu: return Quat<T>(h, T(0), T(0), -h);
+    case EarthFrame::kNwu:
+      return Quat<T>(h, T(0), T(0), -h);
   }
   return identity_quat<T>();
 }
