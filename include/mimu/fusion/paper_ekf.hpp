@@ -145,15 +145,18 @@ class QuaternionEkfCore {
     ++n_meas_;
   }
 
-  /// Eq. 21-22 (information form) and renormalisation.
+  /// Eq. 21-22 (information form) and renormalisation. With I_m the summed
+  /// measurement information, P = (n P~^-1 + I_m)^-1 = (n I + P~ I_m)^-1 P~:
+  /// one 4x4 inverse per step instead of two.
   void fuse() {
     if (n_meas_ == 0) {
       q_ = math::quat_normalized(q_pred_);
       p_ = p_pred_;
       return;
     }
-    const Mat4 y = T(n_meas_) * p_pred_.inverse() + info_;
-    p_ = y.inverse();
+    Mat4 a = p_pred_ * info_;
+    a.diagonal().array() += T(n_meas_);
+    p_ = a.inverse() * p_pred_;
     p_ = T(0.5) * (p_ + p_.transpose());
     q_ = math::quat_normalized(Quat<T>(q_pred_ + p_ * rhs_));
   }
@@ -255,7 +258,7 @@ class PaperEkfBase : public OrientationFilter<T> {
     core_.predict(omega_bar, g.dt, state_.q_variance);
 
     // Accelerometer (Eq. 11-17): unit gravity against its prediction.
-    Vec3<T> g_pred_dir = math::rotate_inverse(core_.q_pred(), Vec3<T>(T(0), T(0), T(1)));
+    Vec3<T> g_pred_dir;  // Eq. 11's g_p, unit length
     state_.acc_used = false;
     if (g.use_acc) {
       const T a_norm = s.acc.norm();
@@ -272,6 +275,8 @@ class PaperEkfBase : public OrientationFilter<T> {
         init_.g_sum += a_norm;
         ++init_.g_count;
       }
+    } else {
+      g_pred_dir = math::rotate_inverse(core_.q_pred(), Vec3<T>(T(0), T(0), T(1)));
     }
 
     // Magnetometer.
@@ -281,7 +286,10 @@ class PaperEkfBase : public OrientationFilter<T> {
     if (g.use_mag) {
       const T m_norm = s.mag.norm();
       m_hat = s.mag / m_norm;
-      const T incl = std::acos(std::clamp(g_pred_dir.normalized().dot(m_hat), T(-1), T(1)));
+      // Eq. 20's inclination; only EKF#2 needs it (acos is a tenth of a step).
+      const T incl = Derived::kUsesInclination
+                         ? std::acos(std::clamp(g_pred_dir.dot(m_hat), T(-1), T(1)))
+                         : T(0);
       state_.inclination = incl;
       state_.inclination_change = have_prev_mag_ ? std::abs(incl - prev_inclination_) : T(0);
       prev_inclination_ = incl;
@@ -370,6 +378,7 @@ class Ekf1 final : public PaperEkfBase<T, Ekf1<T>, Ekf1Params> {
  public:
   explicit Ekf1(Ekf1Params p = {}) : Base(p) {}
   const char* name() const override { return "ekf1"; }
+  static constexpr bool kUsesInclination = false;
 
  private:
   T process_variance(T) const { return T(this->p_.q_variance); }
@@ -392,6 +401,7 @@ class Ekf2 final : public PaperEkfBase<T, Ekf2<T>, Ekf2Params> {
  public:
   explicit Ekf2(Ekf2Params p = {}) : Base(p) {}
   const char* name() const override { return "ekf2"; }
+  static constexpr bool kUsesInclination = true;
 
  private:
   T process_variance(T w_norm) const { return this->p_.q(w_norm); }  // Eq. 10
