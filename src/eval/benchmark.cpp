@@ -1,5 +1,7 @@
 #include "mimu/eval/benchmark.hpp"
 
+#include "mimu/io/file_format.hpp"
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -21,8 +23,7 @@ std::vector<std::string> expand_inputs(const std::vector<std::string>& inputs) {
     if (fs::is_directory(in, ec)) {
       std::vector<std::string> found;
       for (const auto& e : fs::directory_iterator(in)) {
-        const auto ext = e.path().extension().string();
-        if (e.is_regular_file() && (ext == ".hdf5" || ext == ".h5" || ext == ".csv"))
+        if (e.is_regular_file() && io::file_format(e.path().string()) != io::FileFormat::kUnknown)
           found.push_back(e.path().string());
       }
       if (found.empty())

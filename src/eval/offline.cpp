@@ -12,8 +12,8 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
   auto filter = fusion::make_filter<T>(opt.filter, opt.params);
   const bool use_bias =
       opt.static_gyro_bias.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter));
-  const bool skip_repeats =
-      opt.repeated_mag_as_missing.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter));
+  const bool skip_repeats = opt.repeated_mag_as_missing.value_or(
+      fusion::skips_repeated_magnetometer_by_default(opt.filter));
   fusion::StaticGyroBias<T> bias(fusion::gyro_bias_params_from_json(opt.gyro_bias_params));
 
   io::Estimates est;
@@ -23,7 +23,6 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
   est.quat.resize(n);
   est.flags.resize(n);
   fusion::ImuSample<T> s;
-  std::int64_t prev_t = 0;
   for (std::size_t i = 0; i < n; ++i) {
     Eigen::Vector3d gyr = rec.gyr[i], acc = rec.acc[i], mag = rec.mag[i];
     if (opt.calibration) {
@@ -38,10 +37,9 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
     if (s.has_mag && skip_repeats && i > 0 && rec.mag[i] == rec.mag[i - 1]) s.has_mag = false;
     s.mag = mag.cast<T>();
     if (use_bias) {
-      const T dt = i == 0 ? T(0) : T(static_cast<double>(s.t_ns - prev_t) * 1e-9);
+      const T dt = i == 0 ? T(0) : T(static_cast<double>(s.t_ns - rec.time_ns[i - 1]) * 1e-9);
       s.gyr -= bias.update(s.gyr, s.acc, dt);
     }
-    prev_t = s.t_ns;
     filter->update(s);
     est.quat[i] = filter->quaternion().template cast<double>();
     est.flags[i] = filter->flags();

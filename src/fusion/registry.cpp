@@ -92,8 +92,19 @@ const std::vector<std::string>& filter_names() {
   return names;
 }
 
-bool uses_static_gyro_bias_by_default(const std::string& name) {
+namespace {
+/// The paper's EKFs, as opposed to the baselines reproducing BROAD's runs.
+bool is_paper_ekf(const std::string& name) {
   return name == "ekf1" || name == "ekf2";
+}
+}  // namespace
+
+bool uses_static_gyro_bias_by_default(const std::string& name) {
+  return is_paper_ekf(name);
+}
+
+bool skips_repeated_magnetometer_by_default(const std::string& name) {
+  return is_paper_ekf(name);
 }
 
 Ekf1Params ekf1_params_from_json(const json& j) {

@@ -1,5 +1,7 @@
 #include "mimu/io/readers.hpp"
 
+#include "mimu/io/file_format.hpp"
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -650,13 +652,6 @@ class CsvReader {
   bool has_ref_ = false;
 };
 
-std::string lower_extension(const std::string& path) {
-  std::string ext = std::filesystem::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return ext;
-}
-
 }  // namespace
 
 Recording read_broad_hdf5(const std::string& path) {
@@ -711,9 +706,15 @@ Recording read_csv(const std::string& path) {
 }
 
 Recording read_recording(const std::string& path) {
+  switch (file_format(path)) {
+    case FileFormat::kHdf5:
+      return read_broad_hdf5(path);
+    case FileFormat::kCsv:
+      return read_csv(path);
+    case FileFormat::kUnknown:
+      break;
+  }
   const std::string ext = lower_extension(path);
-  if (ext == ".hdf5" || ext == ".h5") return read_broad_hdf5(path);
-  if (ext == ".csv") return read_csv(path);
   throw IoError(fmt::format(
       "{}: unknown recording format '{}'; accepted extensions: .hdf5, .h5 (BROAD layout), .csv",
       path, ext));

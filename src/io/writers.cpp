@@ -1,5 +1,7 @@
 #include "mimu/io/writers.hpp"
 
+#include "mimu/io/file_format.hpp"
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -110,13 +112,6 @@ void write_string_attribute(const std::string& path, hid_t file, const char* nam
   }
 }
 
-std::string lower_extension(const std::string& path) {
-  std::string ext = std::filesystem::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return ext;
-}
-
 }  // namespace
 
 void write_estimates_csv(const std::string& path, const Estimates& est) {
@@ -201,9 +196,15 @@ void write_estimates_hdf5(const std::string& path, const Estimates& est) {
 }
 
 void write_estimates(const std::string& path, const Estimates& est) {
+  switch (file_format(path)) {
+    case FileFormat::kCsv:
+      return write_estimates_csv(path, est);
+    case FileFormat::kHdf5:
+      return write_estimates_hdf5(path, est);
+    case FileFormat::kUnknown:
+      break;
+  }
   const std::string ext = lower_extension(path);
-  if (ext == ".csv") return write_estimates_csv(path, est);
-  if (ext == ".hdf5" || ext == ".h5") return write_estimates_hdf5(path, est);
   throw IoError(fmt::format("{}: unknown output format '{}'; accepted extensions: .csv, .hdf5, .h5",
                             path, ext));
 }

@@ -267,7 +267,8 @@ class PaperEkfBase : public OrientationFilter<T> {
       g_pred_dir = core_.predict_direction(Vec3<T>(T(0), T(0), T(1)), h);
       const Vec3<T> y = a_hat - g_pred_dir;
       state_.acc_residual_norm = y.norm();
-      state_.ra_variance = derived().acc_variance(init_phase, a_norm, init_.g_avg(), y.norm());
+      state_.ra_variance =
+          derived().acc_variance(init_phase, a_norm, init_.g_avg(), state_.acc_residual_norm);
       core_.add_measurement(y, h, state_.ra_variance);
       state_.acc_used = true;
       flags_ |= kFlagAccUsed;
@@ -307,7 +308,8 @@ class PaperEkfBase : public OrientationFilter<T> {
       }
       const Vec3<T> y = m_hat - core_.predict_direction(ref, h);
       state_.mag_residual_norm = y.norm();
-      if (!init_phase) state_.rm_variance = derived().mag_variance(w_norm, y.norm(), state_);
+      if (!init_phase)
+        state_.rm_variance = derived().mag_variance(w_norm, state_.mag_residual_norm, state_);
       core_.add_measurement(y, h, state_.rm_variance);
       state_.mag_used = true;
       flags_ |= kFlagMagUsed;

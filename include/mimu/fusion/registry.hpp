@@ -31,6 +31,12 @@ const std::vector<std::string>& filter_names();
 /// runs, which had none).
 bool uses_static_gyro_bias_by_default(const std::string& name);
 
+/// Whether a filter, by default, is given a magnetometer row that repeats the
+/// previous one as "no magnetometer sample" (the paper's EKFs are: Eq. 18
+/// compares consecutive readings; the baselines get every row, as BROAD ran
+/// them).
+bool skips_repeated_magnetometer_by_default(const std::string& name);
+
 /// The full parameter set of a filter with its defaults, as JSON.
 nlohmann::json default_params(const std::string& name);
 
