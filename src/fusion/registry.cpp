@@ -88,7 +88,7 @@ json adaptive_json(const AdaptiveVariance& a) {
 }  // namespace
 
 const std::vector<std::string>& filter_names() {
-  static const std::vector<std::string> names = {"ekf2", "ekf1", "madgwick", "mahony"};
+  static const std::vector<std::string> names = {"ekf2", "robust", "ekf1", "madgwick", "mahony"};
   return names;
 }
 
@@ -104,7 +104,9 @@ bool uses_static_gyro_bias_by_default(const std::string& name) {
 }
 
 bool skips_repeated_magnetometer_by_default(const std::string& name) {
-  return is_paper_ekf(name);
+  // The robust filter's heading time constant counts real magnetometer
+  // samples too: a held value is no new information.
+  return is_paper_ekf(name) || name == "robust";
 }
 
 Ekf1Params ekf1_params_from_json(const json& j) {
@@ -158,6 +160,40 @@ MahonyParams mahony_params_from_json(const json& j) {
   return p;
 }
 
+RobustParams robust_params_from_json(const json& j) {
+  RobustParams p;
+  FieldReader r(j, "robust");
+  r.boolean("use_magnetometer", p.use_magnetometer);
+  r.non_negative("tau_acc", p.tau_acc);
+  r.non_negative("tau_mag", p.tau_mag);
+  r.non_negative("acc_reject", p.acc_reject);
+  r.boolean("bias_at_rest", p.bias_at_rest);
+  r.boolean("bias_in_motion", p.bias_in_motion);
+  r.positive("bias_sigma_init_dps", p.bias_sigma_init_dps);
+  r.non_negative("bias_drift_dps", p.bias_drift_dps);
+  r.positive("bias_motion_noise", p.bias_motion_noise);
+  r.positive("bias_rest_noise", p.bias_rest_noise);
+  r.non_negative("bias_tau_lp", p.bias_tau_lp);
+  r.positive("bias_max_dps", p.bias_max_dps);
+  r.positive("rest_gyr_threshold_dps", p.rest_gyr_threshold_dps);
+  r.positive("rest_acc_threshold", p.rest_acc_threshold);
+  r.non_negative("rest_tau_lp", p.rest_tau_lp);
+  r.non_negative("rest_min_duration_s", p.rest_min_duration_s);
+  r.boolean("mag_rejection", p.mag_rejection);
+  r.positive("mag_norm_threshold", p.mag_norm_threshold);
+  r.positive("mag_dip_threshold_deg", p.mag_dip_threshold_deg);
+  r.non_negative("mag_innovation_threshold_deg", p.mag_innovation_threshold_deg);
+  r.non_negative("mag_ref_tau", p.mag_ref_tau);
+  r.non_negative("mag_min_undisturbed_s", p.mag_min_undisturbed_s);
+  r.non_negative("mag_max_rejection_s", p.mag_max_rejection_s);
+  r.non_negative("mag_new_field_tau", p.mag_new_field_tau);
+  r.non_negative("mag_fast_tau", p.mag_fast_tau);
+  r.non_negative("mag_fast_duration_s", p.mag_fast_duration_s);
+  r.boolean("start_from_first_sample", p.start_from_first_sample);
+  r.finish();
+  return p;
+}
+
 StaticGyroBiasParams gyro_bias_params_from_json(const json& j) {
   StaticGyroBiasParams p;
   FieldReader r(j, "gyro_bias");
@@ -203,6 +239,36 @@ json to_json(const MahonyParams& p) {
   return {{"kp", p.kp}, {"ki", p.ki}, {"start_from_first_sample", p.start_from_first_sample}};
 }
 
+json to_json(const RobustParams& p) {
+  return {{"use_magnetometer", p.use_magnetometer},
+          {"tau_acc", p.tau_acc},
+          {"tau_mag", p.tau_mag},
+          {"acc_reject", p.acc_reject},
+          {"bias_at_rest", p.bias_at_rest},
+          {"bias_in_motion", p.bias_in_motion},
+          {"bias_sigma_init_dps", p.bias_sigma_init_dps},
+          {"bias_drift_dps", p.bias_drift_dps},
+          {"bias_motion_noise", p.bias_motion_noise},
+          {"bias_rest_noise", p.bias_rest_noise},
+          {"bias_tau_lp", p.bias_tau_lp},
+          {"bias_max_dps", p.bias_max_dps},
+          {"rest_gyr_threshold_dps", p.rest_gyr_threshold_dps},
+          {"rest_acc_threshold", p.rest_acc_threshold},
+          {"rest_tau_lp", p.rest_tau_lp},
+          {"rest_min_duration_s", p.rest_min_duration_s},
+          {"mag_rejection", p.mag_rejection},
+          {"mag_norm_threshold", p.mag_norm_threshold},
+          {"mag_dip_threshold_deg", p.mag_dip_threshold_deg},
+          {"mag_innovation_threshold_deg", p.mag_innovation_threshold_deg},
+          {"mag_ref_tau", p.mag_ref_tau},
+          {"mag_min_undisturbed_s", p.mag_min_undisturbed_s},
+          {"mag_max_rejection_s", p.mag_max_rejection_s},
+          {"mag_new_field_tau", p.mag_new_field_tau},
+          {"mag_fast_tau", p.mag_fast_tau},
+          {"mag_fast_duration_s", p.mag_fast_duration_s},
+          {"start_from_first_sample", p.start_from_first_sample}};
+}
+
 json to_json(const StaticGyroBiasParams& p) {
   return {{"max_duration_s", p.max_duration_s},
           {"min_duration_s", p.min_duration_s},
@@ -216,6 +282,7 @@ json default_params(const std::string& name) {
   if (name == "ekf2") return to_json(Ekf2Params{});
   if (name == "madgwick") return to_json(MadgwickParams{});
   if (name == "mahony") return to_json(MahonyParams{});
+  if (name == "robust") return to_json(RobustParams{});
   throw ParamError(
       fmt::format("unknown filter '{}' (known: {})", name, fmt::join(filter_names(), ", ")));
 }
@@ -226,6 +293,7 @@ std::unique_ptr<OrientationFilter<T>> make_filter(const std::string& name, const
   if (name == "ekf2") return std::make_unique<Ekf2<T>>(ekf2_params_from_json(params));
   if (name == "madgwick") return std::make_unique<Madgwick<T>>(madgwick_params_from_json(params));
   if (name == "mahony") return std::make_unique<Mahony<T>>(mahony_params_from_json(params));
+  if (name == "robust") return std::make_unique<RobustFilter<T>>(robust_params_from_json(params));
   throw ParamError(
       fmt::format("unknown filter '{}' (known: {})", name, fmt::join(filter_names(), ", ")));
 }

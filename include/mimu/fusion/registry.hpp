@@ -13,6 +13,7 @@
 #include "mimu/fusion/madgwick.hpp"
 #include "mimu/fusion/mahony.hpp"
 #include "mimu/fusion/paper_ekf.hpp"
+#include "mimu/fusion/robust.hpp"
 #include "mimu/fusion/static_gyro_bias.hpp"
 
 namespace mimu::fusion {
@@ -49,11 +50,13 @@ Ekf1Params ekf1_params_from_json(const nlohmann::json& j);
 Ekf2Params ekf2_params_from_json(const nlohmann::json& j);
 MadgwickParams madgwick_params_from_json(const nlohmann::json& j);
 MahonyParams mahony_params_from_json(const nlohmann::json& j);
+RobustParams robust_params_from_json(const nlohmann::json& j);
 StaticGyroBiasParams gyro_bias_params_from_json(const nlohmann::json& j);
 nlohmann::json to_json(const Ekf1Params& p);
 nlohmann::json to_json(const Ekf2Params& p);
 nlohmann::json to_json(const MadgwickParams& p);
 nlohmann::json to_json(const MahonyParams& p);
+nlohmann::json to_json(const RobustParams& p);
 nlohmann::json to_json(const StaticGyroBiasParams& p);
 
 extern template std::unique_ptr<OrientationFilter<float>> make_filter<float>(const std::string&,

@@ -1,0 +1,432 @@
+// The robust filter: mimu's own orientation filter beyond the paper (issue 8).
+//
+// The paper's EKFs (paper_ekf.hpp) keep gyro bias out of the state and anchor
+// heading only through the change of the magnetometer reading (Eq. 18), so
+// heading drifts with the gyro. This filter splits the orientation into three
+// factors, each corrected by one sensor only:
+//
+//     q = q_heading(delta) (x) q_inclination (x) q_gyro
+//
+//   q_gyro         strapdown integration of the bias-corrected gyro (Eq. 8's
+//                  prediction, without any correction): sensor -> G, a frame
+//                  that is almost inertial because it drifts only with the
+//                  residual gyro bias.
+//   q_inclination  G -> I, turned only about horizontal axes so that the
+//                  low-passed specific force, expressed in G, points up. Body
+//                  acceleration averages out in a near-inertial frame (its
+//                  integral is a velocity change), gravity does not: the
+//                  low-pass removes acceleration without the lag a low-pass
+//                  of the sensor-frame accelerometer has during rotation.
+//   q_heading      I -> ENU, a rotation about the vertical only, so the
+//                  magnetometer can never tilt the inclination. The heading
+//                  offset follows the magnetometer's azimuth with a time
+//                  constant, unless the field is judged disturbed.
+//
+// Around these:
+//   - gyro bias: a 3-state Kalman filter in the sensor frame. At rest it
+//     measures the low-passed gyro directly; in motion it reads the bias off
+//     the corrections the accelerometer and magnetometer keep making (a
+//     residual bias b makes the gyro frame drift at R b in the earth frame,
+//     which the corrections cancel on average).
+//   - magnetic reference: the field norm and dip learned while undisturbed.
+//     A sample whose norm or dip is off the reference, or whose heading
+//     innovation is implausibly large, is rejected, with the reason in the
+//     flags; heading then rides on the bias-corrected gyro. A disturbance
+//     that lasts (a new, steady field) is accepted as the new reference after
+//     a timeout.
+//   - every gain is a time constant: per-step coefficients are computed from
+//     the measured time step, so one parameter set serves 100 Hz to 1 kHz.
+//
+// Embedded-class: no heap, no exceptions, float or double throughout.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+
+#include "mimu/fusion/filter.hpp"
+#include "mimu/fusion/initial_orientation.hpp"
+
+namespace mimu::fusion {
+
+/// Parameters of the robust filter. All gains are time constants (seconds) or
+/// noise densities, never per-sample values. Defaults: `mimu tune --filter
+/// robust` on the BROAD tuning split (config/robust_tuned.json).
+struct RobustParams {
+  bool use_magnetometer = true;  // false: 6D mode (heading from the gyro alone)
+  double tau_acc = 3.0;          // s: low-pass of specific force in the gyro frame
+  double tau_mag = 9.0;          // s: heading follows the magnetometer with this time constant
+  double acc_reject = 0.0;  // m/s^2: | |a| - g | above this is an impact, not fed (0: off)
+
+  // Gyro bias (Kalman filter, sensor frame).
+  bool bias_at_rest = true;
+  bool bias_in_motion = true;
+  double bias_sigma_init_dps = 0.5;    // deg/s: prior standard deviation
+  double bias_drift_dps = 0.01;        // deg/s per sqrt(s): random walk of the true bias
+  double bias_motion_noise = 0.2;      // deg/s * sqrt(s): density of the motion measurement
+  double bias_rest_noise = 0.02;       // deg/s * sqrt(s): density of the rest measurement
+  double bias_tau_lp = 1.0;            // s: low-pass of the corrections read as bias
+  double bias_max_dps = 2.0;           // deg/s: |bias| is clamped to this
+  double rest_gyr_threshold_dps = 2.0;  // deg/s: gyro deviation from its low-pass at rest
+  double rest_acc_threshold = 0.5;      // m/s^2: accelerometer deviation from its low-pass
+  double rest_tau_lp = 0.5;             // s: the low-pass the deviations are taken from
+  double rest_min_duration_s = 1.5;     // s: this long below both thresholds is rest
+
+  // Magnetic disturbance handling.
+  bool mag_rejection = true;
+  double mag_norm_threshold = 0.1;          // relative deviation of |m| from the reference
+  double mag_dip_threshold_deg = 10.0;      // deg: dip deviation from the reference
+  double mag_innovation_threshold_deg = 0;  // deg: heading innovation (0: off)
+  double mag_ref_tau = 30.0;                // s: the reference follows accepted samples
+  double mag_min_undisturbed_s = 0.5;       // s: undisturbed this long before samples count
+  double mag_max_rejection_s = 60.0;        // s: a steady new field is accepted after this
+  double mag_new_field_tau = 3.0;           // s: low-pass of the candidate new field
+  double mag_fast_tau = 1.0;                // s: heading time constant right after re-acceptance
+  double mag_fast_duration_s = 3.0;         // s: how long the fast time constant is used
+  bool start_from_first_sample = true;      // false: identity start, as the paper
+};
+
+/// What the filter knows beyond the quaternion (x-io Fusion-style internal
+/// states), for plots and for the hub's status display.
+template <typename T>
+struct RobustState {
+  math::Vec3<T> bias = math::Vec3<T>::Zero();        // rad/s, sensor frame
+  math::Vec3<T> bias_sigma = math::Vec3<T>::Zero();  // rad/s, sqrt(diag P)
+  bool rest = false;
+  T rest_duration = 0;        // s
+  T heading_offset = 0;       // rad: delta, the rotation I -> ENU about the vertical
+  T inclination_correction = 0;  // rad: size of this step's inclination correction
+  T heading_innovation = 0;   // rad: last magnetometer azimuth minus delta
+  T mag_norm = 0;             // |m| of the last magnetometer sample
+  T mag_dip = 0;              // rad, dip of the last sample (negative: field points down)
+  T mag_ref_norm = 0;         // learned reference
+  T mag_ref_dip = 0;          // rad
+  bool mag_ref_valid = false;
+  bool mag_disturbed = false;
+  T mag_disturbed_duration = 0;  // s
+  T mag_undisturbed_duration = 0;  // s
+  std::uint32_t mag_reject_reasons = 0;  // kFlagMagDisturbed* bits of the last mag sample
+};
+
+template <typename T>
+class RobustFilter final : public OrientationFilter<T> {
+ public:
+  using Vec3 = math::Vec3<T>;
+  using Mat3 = math::Mat3<T>;
+
+  explicit RobustFilter(RobustParams p = {}) : p_(p) { reset(); }
+
+  const char* name() const override { return "robust"; }
+  bool initialised() const override { return started_; }
+  std::uint32_t flags() const override { return flags_; }
+  const RobustParams& params() const { return p_; }
+  const RobustState<T>& state() const { return s_; }
+
+  void reset() override {
+    gate_.reset();
+    started_ = false;
+    q_gyro_ = q_inc_ = math::identity_quat<T>();
+    acc_lp1_ = acc_lp2_ = Vec3::Zero();
+    gyr_rest_lp_ = acc_rest_lp_ = Vec3::Zero();
+    corr_lp_ = Vec3::Zero();
+    r_lp_ = Mat3::Identity();
+    const T s0 = deg(p_.bias_sigma_init_dps);
+    bias_p_ = Mat3::Identity() * (s0 * s0);
+    heading_set_ = false;
+    fast_left_ = 0;
+    since_mag_ = 0;
+    cand_norm_ = cand_dip_ = 0;
+    cand_valid_ = false;
+    s_ = RobustState<T>{};
+    s_.bias_sigma.setConstant(s0);
+    cached_dt_ = T(-1);
+  }
+
+  /// Forget the heading: the next accepted magnetometer sample sets it fully.
+  void reset_heading() {
+    heading_set_ = false;
+    s_.mag_disturbed_duration = 0;
+  }
+
+  Quat<T> quaternion() const override {
+    return math::quat_multiply(heading_quat(s_.heading_offset),
+                               math::quat_multiply(q_inc_, q_gyro_));
+  }
+
+  void update(const ImuSample<T>& in) override {
+    const auto g = gate_.check(in);
+    flags_ = g.flags;
+    if (!g.use_gyr) return;
+    const bool mag_ok = g.use_mag && p_.use_magnetometer;
+    if (!started_) {
+      start(in, g.use_acc, mag_ok);
+      return;
+    }
+    const T dt = g.dt;
+    update_coefficients(dt);
+    since_mag_ += dt;
+
+    // Gyro frame: strapdown integration of the bias-corrected rate (Eq. 8).
+    q_gyro_ = math::quat_normalized(math::quat_multiply(
+        q_gyro_, math::quat_from_rotation_vector<T>(Vec3((in.gyr - s_.bias) * dt))));
+
+    Vec3 correction = Vec3::Zero();  // earth-frame correction this step, rad
+    if (g.use_acc) {
+      detect_rest(in, dt);
+      correction += correct_inclination(in.acc);
+    }
+    bool heading_corrected = false;
+    if (mag_ok) {
+      const T before = s_.heading_offset;
+      heading_corrected = correct_heading(in.mag);
+      if (heading_corrected) correction[2] = wrap(s_.heading_offset - before);
+    }
+    if (p_.bias_at_rest || p_.bias_in_motion) update_bias(dt, correction, heading_corrected);
+    if (s_.rest) flags_ |= kFlagRest;
+  }
+
+ private:
+  static T deg(double d) { return T(d * M_PI / 180.0); }
+  static T wrap(T a) {
+    const T pi = T(M_PI);
+    while (a > pi) a -= T(2) * pi;
+    while (a <= -pi) a += T(2) * pi;
+    return a;
+  }
+  static Quat<T> heading_quat(T delta) {
+    return Quat<T>(std::cos(delta / T(2)), T(0), T(0), std::sin(delta / T(2)));
+  }
+  /// First-order low-pass coefficient for time constant tau over a step dt:
+  /// exact for any rate, so time constants mean the same at 100 Hz and 1 kHz.
+  static T alpha(T dt, double tau) { return tau > 0 ? -std::expm1(-dt / T(tau)) : T(1); }
+
+  void update_coefficients(T dt) {
+    if (dt == cached_dt_) return;  // timestamps of a steady clock: computed once
+    cached_dt_ = dt;
+    // Two cascaded first-order stages of tau/2 each: the same mean delay as
+    // one stage of tau, with a steeper roll-off above 1/tau.
+    a_acc_ = alpha(dt, p_.tau_acc / 2);
+    a_rest_ = alpha(dt, p_.rest_tau_lp);
+    a_bias_ = alpha(dt, p_.bias_tau_lp);
+  }
+
+  void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok) {
+    if (!acc_ok) return;  // wait for a sample that gives the inclination
+    Quat<T> q = math::identity_quat<T>();
+    if (p_.start_from_first_sample) {
+      if (!(mag_ok && orientation_from_acc_mag(in.acc, in.mag, q))) orientation_from_acc(in.acc, q);
+    }
+    q_gyro_ = q;
+    q_inc_ = math::identity_quat<T>();
+    s_.heading_offset = 0;
+    const Vec3 a_g = math::rotate(q_gyro_, in.acc);
+    acc_lp1_ = acc_lp2_ = a_g;
+    gyr_rest_lp_ = in.gyr;
+    acc_rest_lp_ = in.acc;
+    heading_set_ = p_.start_from_first_sample && mag_ok;
+    if (mag_ok) {
+      learn_reference(in.mag, true);
+      since_mag_ = 0;
+    }
+    started_ = true;
+  }
+
+  /// Rest: gyro and accelerometer both stay close to their low-pass for
+  /// rest_min_duration_s.
+  void detect_rest(const ImuSample<T>& in, T dt) {
+    gyr_rest_lp_ += a_rest_ * (in.gyr - gyr_rest_lp_);
+    acc_rest_lp_ += a_rest_ * (in.acc - acc_rest_lp_);
+    const T tg = deg(p_.rest_gyr_threshold_dps);
+    const T ta = T(p_.rest_acc_threshold);
+    const bool still = (in.gyr - gyr_rest_lp_).squaredNorm() < tg * tg &&
+                       (in.acc - acc_rest_lp_).squaredNorm() < ta * ta;
+    s_.rest_duration = still ? s_.rest_duration + dt : T(0);
+    s_.rest = s_.rest_duration >= T(p_.rest_min_duration_s);
+  }
+
+  /// Turns q_inclination about a horizontal axis so that the low-passed
+  /// specific force in the gyro frame points up. Returns the correction as an
+  /// earth-frame rotation vector.
+  Vec3 correct_inclination(const Vec3& acc) {
+    s_.inclination_correction = 0;
+    if (p_.acc_reject > 0 && std::abs(acc.norm() - T(9.81)) > T(p_.acc_reject)) return Vec3::Zero();
+    const Vec3 a_g = math::rotate(q_gyro_, acc);
+    acc_lp1_ += a_acc_ * (a_g - acc_lp1_);
+    acc_lp2_ += a_acc_ * (acc_lp1_ - acc_lp2_);
+    const T n = acc_lp2_.norm();
+    if (!(n > T(1e-6))) return Vec3::Zero();
+    const Vec3 v = math::rotate(q_inc_, Vec3(acc_lp2_ / n));  // in I, should be [0 0 1]
+    // Shortest rotation taking v onto up, about (v x up) = (v_y, -v_x, 0):
+    // q = normalise([1 + v_z, v_y, -v_x, 0]), no trigonometry needed.
+    if (v[2] <= T(-0.999)) return Vec3::Zero();  // upside-down lp: leave it to the next steps
+    const Quat<T> qc = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
+    q_inc_ = math::quat_normalized(math::quat_multiply(qc, q_inc_));
+    const Vec3 rv_i = math::quat_to_rotation_vector(qc);
+    s_.inclination_correction = rv_i.norm();
+    // Express in ENU (the heading factor turns I about the vertical).
+    const T c = std::cos(s_.heading_offset), sn = std::sin(s_.heading_offset);
+    return Vec3(c * rv_i[0] - sn * rv_i[1], sn * rv_i[0] + c * rv_i[1], T(0));
+  }
+
+  void learn_reference(const Vec3& mag, bool first) {
+    const Vec3 m_i = math::rotate(q_inc_, math::rotate(q_gyro_, mag));
+    const T h = std::hypot(m_i[0], m_i[1]);
+    s_.mag_norm = m_i.norm();
+    s_.mag_dip = std::atan2(m_i[2], h);
+    if (first) {
+      s_.mag_ref_norm = s_.mag_norm;
+      s_.mag_ref_dip = s_.mag_dip;
+      s_.mag_ref_valid = true;
+    }
+  }
+
+  /// Heading correction about the vertical, with disturbance checks. Returns
+  /// whether the heading offset was corrected.
+  bool correct_heading(const Vec3& mag) {
+    const T dt_mag = since_mag_;
+    since_mag_ = 0;
+    const Vec3 m_i = math::rotate(q_inc_, math::rotate(q_gyro_, mag));
+    const T h = std::hypot(m_i[0], m_i[1]);
+    s_.mag_norm = m_i.norm();
+    s_.mag_dip = std::atan2(m_i[2], h);
+    if (!(h > T(1e-6) * s_.mag_norm)) return false;  // field vertical: no azimuth
+    const T azimuth = std::atan2(m_i[0], m_i[1]);  // of the field, clockwise from I's y
+    if (!s_.mag_ref_valid) learn_reference(mag, true);
+
+    std::uint32_t reasons = 0;
+    if (p_.mag_rejection) {
+      if (std::abs(s_.mag_norm - s_.mag_ref_norm) > T(p_.mag_norm_threshold) * s_.mag_ref_norm)
+        reasons |= kFlagMagDisturbedNorm;
+      if (std::abs(s_.mag_dip - s_.mag_ref_dip) > deg(p_.mag_dip_threshold_deg))
+        reasons |= kFlagMagDisturbedDip;
+      if (heading_set_ && p_.mag_innovation_threshold_deg > 0 &&
+          std::abs(wrap(azimuth - s_.heading_offset)) > deg(p_.mag_innovation_threshold_deg))
+        reasons |= kFlagMagDisturbedInnovation;
+    }
+    s_.mag_reject_reasons = reasons;
+    s_.heading_innovation = wrap(azimuth - s_.heading_offset);
+
+    if (reasons != 0) {
+      s_.mag_disturbed = true;
+      s_.mag_disturbed_duration += dt_mag;
+      s_.mag_undisturbed_duration = 0;
+      track_candidate(dt_mag);
+      if (s_.mag_disturbed_duration >= T(p_.mag_max_rejection_s) && cand_valid_ &&
+          std::abs(s_.mag_norm - cand_norm_) < T(p_.mag_norm_threshold) * cand_norm_ &&
+          std::abs(s_.mag_dip - cand_dip_) < deg(p_.mag_dip_threshold_deg)) {
+        // The field has changed for good (a new room, a magnet that stays):
+        // take it as the reference and converge quickly.
+        s_.mag_ref_norm = cand_norm_;
+        s_.mag_ref_dip = cand_dip_;
+        s_.mag_disturbed = false;
+        s_.mag_disturbed_duration = 0;
+        fast_left_ = T(p_.mag_fast_duration_s);
+      } else {
+        flags_ |= kFlagMagRejected | reasons;
+        return false;
+      }
+    } else {
+      cand_valid_ = false;
+      if (s_.mag_disturbed) {
+        s_.mag_undisturbed_duration += dt_mag;
+        if (s_.mag_undisturbed_duration < T(p_.mag_min_undisturbed_s)) {
+          flags_ |= kFlagMagRejected;
+          return false;
+        }
+        s_.mag_disturbed = false;
+        if (s_.mag_disturbed_duration > T(p_.mag_fast_duration_s)) fast_left_ = T(p_.mag_fast_duration_s);
+        s_.mag_disturbed_duration = 0;
+      }
+      // The reference follows the accepted field slowly (indoor fields vary
+      // with position).
+      const T a = alpha(dt_mag, p_.mag_ref_tau);
+      s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
+      s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
+    }
+
+    if (!heading_set_) {
+      s_.heading_offset = azimuth;
+      heading_set_ = true;
+    } else {
+      const double tau = fast_left_ > 0 ? std::min(p_.mag_fast_tau, p_.tau_mag) : p_.tau_mag;
+      fast_left_ -= dt_mag;
+      const T k = alpha(dt_mag, tau);
+      s_.heading_offset = wrap(s_.heading_offset + k * s_.heading_innovation);
+    }
+    flags_ |= kFlagMagUsed;
+    return true;
+  }
+
+  void track_candidate(T dt_mag) {
+    if (!cand_valid_) {
+      cand_norm_ = s_.mag_norm;
+      cand_dip_ = s_.mag_dip;
+      cand_valid_ = true;
+      return;
+    }
+    const T a = alpha(dt_mag, p_.mag_new_field_tau);
+    cand_norm_ += a * (s_.mag_norm - cand_norm_);
+    cand_dip_ += a * (s_.mag_dip - cand_dip_);
+  }
+
+  /// Kalman update of the gyro bias. correction: this step's earth-frame
+  /// correction (rad); its z part is meaningful only if heading_corrected.
+  void update_bias(T dt, const Vec3& correction, bool heading_corrected) {
+    // Predict: the true bias wanders (random walk).
+    const T q = deg(p_.bias_drift_dps);
+    bias_p_.diagonal().array() += q * q * dt;
+    const T s0 = deg(p_.bias_sigma_init_dps);
+    bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(s0 * s0);
+
+    const Mat3 r_now = math::rotation_matrix(quaternion());
+    // Low-pass the correction rate and the rotation with the same filter, so
+    // that the two stay consistent (the corrections lag the drift).
+    const Vec3 rate = correction / dt;
+    corr_lp_[0] += a_bias_ * (rate[0] - corr_lp_[0]);
+    corr_lp_[1] += a_bias_ * (rate[1] - corr_lp_[1]);
+    if (heading_corrected) corr_lp_[2] += a_bias_ * (rate[2] - corr_lp_[2]);
+    r_lp_ += a_bias_ * (r_now - r_lp_);
+
+    if (s_.rest && p_.bias_at_rest) {
+      // z = low-passed gyro = b + noise; H = I. R = density^2 / dt keeps the
+      // information per second independent of the rate.
+      const T rn = deg(p_.bias_rest_noise);
+      const Mat3 s = bias_p_ + Mat3::Identity() * (rn * rn / dt);
+      const Mat3 k = bias_p_ * s.inverse();
+      s_.bias += k * (gyr_rest_lp_ - s_.bias);
+      bias_p_ = (Mat3::Identity() - k) * bias_p_;
+      corr_lp_.setZero();
+    } else if (!s_.rest && p_.bias_in_motion) {
+      // A residual bias e drifts the gyro frame at r e in ENU; the
+      // corrections cancel it: -corr_lp = r_lp e. Heading rows count only
+      // while the magnetometer is in use.
+      const T mn = deg(p_.bias_motion_noise);
+      Vec3 rdiag = Vec3::Constant(mn * mn / dt);
+      if (!p_.use_magnetometer || s_.mag_disturbed || !heading_set_) rdiag[2] = T(1e12);
+      const Mat3 s = r_lp_ * bias_p_ * r_lp_.transpose() + Mat3(rdiag.asDiagonal());
+      const Mat3 k = bias_p_ * r_lp_.transpose() * s.inverse();
+      s_.bias += k * (-corr_lp_);
+      bias_p_ = (Mat3::Identity() - k * r_lp_) * bias_p_;
+    }
+    const T bmax = deg(p_.bias_max_dps);
+    s_.bias = s_.bias.cwiseMax(-bmax).cwiseMin(bmax);
+    s_.bias_sigma = bias_p_.diagonal().cwiseSqrt();
+  }
+
+  RobustParams p_;
+  InputGate<T> gate_;
+  RobustState<T> s_;
+  bool started_ = false;
+  std::uint32_t flags_ = 0;
+  Quat<T> q_gyro_, q_inc_;
+  Vec3 acc_lp1_, acc_lp2_, gyr_rest_lp_, acc_rest_lp_, corr_lp_;
+  Mat3 r_lp_, bias_p_;
+  bool heading_set_ = false;
+  T fast_left_ = 0, since_mag_ = 0;
+  T cand_norm_ = 0, cand_dip_ = 0;
+  bool cand_valid_ = false;
+  T cached_dt_ = -1, a_acc_ = 0, a_rest_ = 0, a_bias_ = 0;
+};
+
+}  // namespace mimu::fusion
