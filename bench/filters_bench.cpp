@@ -61,7 +61,8 @@ void register_filter_benchmarks() {
   static bool done = false;
   if (done) return;
   done = true;
-  for (const char* name : {"ekf1", "ekf2", "madgwick", "mahony"}) {
+  for (const std::string& filter : fusion::filter_names()) {
+    const char* name = filter.c_str();  // filter_names() is static: stays valid
     benchmark::RegisterBenchmark(
         (std::string("update/") + name + "/double").c_str(),
         [name](benchmark::State& s) { bm_filter_update<double>(s, name); });

@@ -184,6 +184,7 @@ RobustParams robust_params_from_json(const json& j) {
   r.positive("mag_dip_threshold_deg", p.mag_dip_threshold_deg);
   r.non_negative("mag_innovation_threshold_deg", p.mag_innovation_threshold_deg);
   r.non_negative("mag_ref_tau", p.mag_ref_tau);
+  r.non_negative("mag_ref_learn_s", p.mag_ref_learn_s);
   r.non_negative("mag_min_undisturbed_s", p.mag_min_undisturbed_s);
   r.non_negative("mag_max_rejection_s", p.mag_max_rejection_s);
   r.non_negative("mag_new_field_tau", p.mag_new_field_tau);
@@ -261,6 +262,7 @@ json to_json(const RobustParams& p) {
           {"mag_dip_threshold_deg", p.mag_dip_threshold_deg},
           {"mag_innovation_threshold_deg", p.mag_innovation_threshold_deg},
           {"mag_ref_tau", p.mag_ref_tau},
+          {"mag_ref_learn_s", p.mag_ref_learn_s},
           {"mag_min_undisturbed_s", p.mag_min_undisturbed_s},
           {"mag_max_rejection_s", p.mag_max_rejection_s},
           {"mag_new_field_tau", p.mag_new_field_tau},

@@ -79,11 +79,12 @@ struct RobustParams {
   double mag_dip_threshold_deg = 10.0;      // deg: dip deviation from the reference
   double mag_innovation_threshold_deg = 0;  // deg: heading innovation (0: off)
   double mag_ref_tau = 30.0;                // s: the reference follows accepted samples
+  double mag_ref_learn_s = 2.0;             // s: after the start, every sample teaches the reference
   double mag_min_undisturbed_s = 0.5;       // s: undisturbed this long before samples count
   double mag_max_rejection_s = 60.0;        // s: a steady new field is accepted after this
   double mag_new_field_tau = 3.0;           // s: low-pass of the candidate new field
   double mag_fast_tau = 1.0;                // s: heading time constant right after re-acceptance
-  double mag_fast_duration_s = 3.0;         // s: how long the fast time constant is used
+  double mag_fast_duration_s = 0.0;         // s: how long the fast time constant is used (0: off)
   bool start_from_first_sample = true;      // false: identity start, as the paper
 };
 
@@ -136,6 +137,8 @@ class RobustFilter final : public OrientationFilter<T> {
     heading_set_ = false;
     fast_left_ = 0;
     since_mag_ = 0;
+    since_start_ = 0;
+    start_wait_ = 0;
     cand_norm_ = cand_dip_ = 0;
     cand_valid_ = false;
     s_ = RobustState<T>{};
@@ -160,12 +163,13 @@ class RobustFilter final : public OrientationFilter<T> {
     if (!g.use_gyr) return;
     const bool mag_ok = g.use_mag && p_.use_magnetometer;
     if (!started_) {
-      start(in, g.use_acc, mag_ok);
+      start(in, g.use_acc, mag_ok, g.dt);
       return;
     }
     const T dt = g.dt;
     update_coefficients(dt);
     since_mag_ += dt;
+    since_start_ += dt;
 
     // Gyro frame: strapdown integration of the bias-corrected rate (Eq. 8).
     q_gyro_ = math::quat_normalized(math::quat_multiply(
@@ -211,8 +215,12 @@ class RobustFilter final : public OrientationFilter<T> {
     a_bias_ = alpha(dt, p_.bias_tau_lp);
   }
 
-  void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok) {
+  void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
     if (!acc_ok) return;  // wait for a sample that gives the inclination
+    // A first sample taken during a tap or a jolt would start the filter
+    // tens of degrees off: wait (up to half a second) for one near 1 g.
+    start_wait_ += dt;
+    if (std::abs(in.acc.norm() - T(9.81)) > T(0.1 * 9.81) && start_wait_ < T(0.5)) return;
     Quat<T> q = math::identity_quat<T>();
     if (p_.start_from_first_sample) {
       if (!(mag_ok && orientation_from_acc_mag(in.acc, in.mag, q))) orientation_from_acc(in.acc, q);
@@ -295,7 +303,14 @@ class RobustFilter final : public OrientationFilter<T> {
     if (!s_.mag_ref_valid) learn_reference(mag, true);
 
     std::uint32_t reasons = 0;
-    if (p_.mag_rejection) {
+    const bool learning = since_start_ < T(p_.mag_ref_learn_s);
+    if (learning) {
+      // The dip is only as good as the inclination, which is still settling
+      // right after the start: learn the reference quickly, reject nothing.
+      const T a = alpha(dt_mag, p_.mag_ref_learn_s / 4);
+      s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
+      s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
+    } else if (p_.mag_rejection) {
       if (std::abs(s_.mag_norm - s_.mag_ref_norm) > T(p_.mag_norm_threshold) * s_.mag_ref_norm)
         reasons |= kFlagMagDisturbedNorm;
       if (std::abs(s_.mag_dip - s_.mag_ref_dip) > deg(p_.mag_dip_threshold_deg))
@@ -379,6 +394,7 @@ class RobustFilter final : public OrientationFilter<T> {
     const T s0 = deg(p_.bias_sigma_init_dps);
     bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(s0 * s0);
 
+    const T bmax = deg(p_.bias_max_dps);
     const Mat3 r_now = math::rotation_matrix(quaternion());
     // Low-pass the correction rate and the rotation with the same filter, so
     // that the two stay consistent (the corrections lag the drift).
@@ -397,7 +413,10 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.bias += k * (gyr_rest_lp_ - s_.bias);
       bias_p_ = (Mat3::Identity() - k) * bias_p_;
       corr_lp_.setZero();
-    } else if (!s_.rest && p_.bias_in_motion) {
+    } else if (!s_.rest && p_.bias_in_motion &&
+               corr_lp_.template head<2>().squaredNorm() < T(4) * bmax * bmax) {
+      // (A correction far faster than any plausible bias is the filter
+      // converging from a wrong start, not gyro bias.)
       // A residual bias e drifts the gyro frame at r e in ENU; the
       // corrections cancel it: -corr_lp = r_lp e. Heading rows count only
       // while the magnetometer is in use.
@@ -409,7 +428,6 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.bias += k * (-corr_lp_);
       bias_p_ = (Mat3::Identity() - k * r_lp_) * bias_p_;
     }
-    const T bmax = deg(p_.bias_max_dps);
     s_.bias = s_.bias.cwiseMax(-bmax).cwiseMin(bmax);
     s_.bias_sigma = bias_p_.diagonal().cwiseSqrt();
   }
@@ -423,7 +441,7 @@ class RobustFilter final : public OrientationFilter<T> {
   Vec3 acc_lp1_, acc_lp2_, gyr_rest_lp_, acc_rest_lp_, corr_lp_;
   Mat3 r_lp_, bias_p_;
   bool heading_set_ = false;
-  T fast_left_ = 0, since_mag_ = 0;
+  T fast_left_ = 0, since_mag_ = 0, since_start_ = 0, start_wait_ = 0;
   T cand_norm_ = 0, cand_dip_ = 0;
   bool cand_valid_ = false;
   T cached_dt_ = -1, a_acc_ = 0, a_rest_ = 0, a_bias_ = 0;
