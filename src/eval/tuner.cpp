@@ -41,7 +41,7 @@ std::vector<TunedParameter> default_tuned_parameters(const std::string& filter) 
             {"/bias_drift_dps", 1e-5, 1.0},
             {"/bias_motion_noise", 1e-3, 10.0},
             {"/bias_rest_noise", 1e-4, 1.0},
-            {"/bias_tau_lp", 0.05, 30.0},
+            {"/bias_tau_lp", 0.005, 30.0},
             {"/bias_sigma_init_dps", 0.01, 5.0},
             {"/rest_gyr_threshold_dps", 0.1, 20.0},
             {"/rest_acc_threshold", 0.01, 5.0},

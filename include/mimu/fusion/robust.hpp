@@ -110,13 +110,49 @@ struct RobustState {
   std::uint32_t mag_reject_reasons = 0;  // kFlagMagDisturbed* bits of the last mag sample
 };
 
+namespace detail {
+/// First-order low-pass coefficient 1 - exp(-dt / tau) for one time
+/// constant: exact at any rate, so a time constant means the same at 100 Hz
+/// and 1 kHz. Cached for the last dt, as a steady clock repeats its step.
+template <typename T>
+class LowPassCoefficient {
+ public:
+  explicit LowPassCoefficient(double tau = 0) : tau_(T(tau)) {}
+  T operator()(T dt) {
+    if (dt != dt_) {
+      dt_ = dt;
+      a_ = tau_ > T(0) ? -std::expm1(-dt / tau_) : T(1);
+    }
+    return a_;
+  }
+
+ private:
+  T tau_;
+  T dt_ = T(-1);
+  T a_ = T(1);
+};
+}  // namespace detail
+
 template <typename T>
 class RobustFilter final : public OrientationFilter<T> {
  public:
   using Vec3 = math::Vec3<T>;
   using Mat3 = math::Mat3<T>;
 
-  explicit RobustFilter(RobustParams p = {}) : p_(p) { reset(); }
+  explicit RobustFilter(RobustParams p = {})
+      : p_(p),
+        // Two cascaded first-order stages of tau/2 each: the same mean delay
+        // as one stage of tau, with a steeper roll-off above 1/tau.
+        a_acc_(p.tau_acc / 2),
+        a_rest_(p.rest_tau_lp),
+        a_bias_(p.bias_tau_lp),
+        a_ref_(p.mag_ref_tau),
+        a_learn_(p.mag_ref_learn_s / 4),
+        a_heading_(p.tau_mag),
+        a_heading_fast_(std::min(p.mag_fast_tau, p.tau_mag)),
+        a_candidate_(p.mag_new_field_tau) {
+    reset();
+  }
 
   const char* name() const override { return "robust"; }
   bool initialised() const override { return started_; }
@@ -139,11 +175,13 @@ class RobustFilter final : public OrientationFilter<T> {
     since_mag_ = 0;
     since_start_ = 0;
     start_wait_ = 0;
+    bias_elapsed_ = 0;
     cand_norm_ = cand_dip_ = 0;
     cand_valid_ = false;
     s_ = RobustState<T>{};
     s_.bias_sigma.setConstant(s0);
-    cached_dt_ = T(-1);
+    set_heading(T(0));
+    q_out_ = math::identity_quat<T>();
   }
 
   /// Forget the heading: the next accepted magnetometer sample sets it fully.
@@ -152,10 +190,7 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.mag_disturbed_duration = 0;
   }
 
-  Quat<T> quaternion() const override {
-    return math::quat_multiply(heading_quat(s_.heading_offset),
-                               math::quat_multiply(q_inc_, q_gyro_));
-  }
+  Quat<T> quaternion() const override { return q_out_; }
 
   void update(const ImuSample<T>& in) override {
     const auto g = gate_.check(in);
@@ -167,7 +202,6 @@ class RobustFilter final : public OrientationFilter<T> {
       return;
     }
     const T dt = g.dt;
-    update_coefficients(dt);
     since_mag_ += dt;
     since_start_ += dt;
 
@@ -178,14 +212,16 @@ class RobustFilter final : public OrientationFilter<T> {
     Vec3 correction = Vec3::Zero();  // earth-frame correction this step, rad
     if (g.use_acc) {
       detect_rest(in, dt);
-      correction += correct_inclination(in.acc);
+      correction += correct_inclination(in.acc, dt);
     }
+    r_ig_ = math::rotation_matrix(math::quat_multiply(q_inc_, q_gyro_));  // sensor -> I
     bool heading_corrected = false;
     if (mag_ok) {
       const T before = s_.heading_offset;
       heading_corrected = correct_heading(in.mag);
       if (heading_corrected) correction[2] = wrap(s_.heading_offset - before);
     }
+    q_out_ = compose();
     if (p_.bias_at_rest || p_.bias_in_motion) update_bias(dt, correction, heading_corrected);
     if (s_.rest) flags_ |= kFlagRest;
   }
@@ -198,21 +234,16 @@ class RobustFilter final : public OrientationFilter<T> {
     while (a <= -pi) a += T(2) * pi;
     return a;
   }
-  static Quat<T> heading_quat(T delta) {
-    return Quat<T>(std::cos(delta / T(2)), T(0), T(0), std::sin(delta / T(2)));
+  /// Sets delta and its cached trigonometry (one sin/cos pair per change).
+  void set_heading(T delta) {
+    s_.heading_offset = delta;
+    const T c = std::cos(delta / T(2)), sn = std::sin(delta / T(2));
+    q_head_ = Quat<T>(c, T(0), T(0), sn);
+    head_cos_ = c * c - sn * sn;
+    head_sin_ = T(2) * c * sn;
   }
-  /// First-order low-pass coefficient for time constant tau over a step dt:
-  /// exact for any rate, so time constants mean the same at 100 Hz and 1 kHz.
-  static T alpha(T dt, double tau) { return tau > 0 ? -std::expm1(-dt / T(tau)) : T(1); }
-
-  void update_coefficients(T dt) {
-    if (dt == cached_dt_) return;  // timestamps of a steady clock: computed once
-    cached_dt_ = dt;
-    // Two cascaded first-order stages of tau/2 each: the same mean delay as
-    // one stage of tau, with a steeper roll-off above 1/tau.
-    a_acc_ = alpha(dt, p_.tau_acc / 2);
-    a_rest_ = alpha(dt, p_.rest_tau_lp);
-    a_bias_ = alpha(dt, p_.bias_tau_lp);
+  Quat<T> compose() const {
+    return math::quat_normalized(math::quat_multiply(q_head_, math::quat_multiply(q_inc_, q_gyro_)));
   }
 
   void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
@@ -227,24 +258,29 @@ class RobustFilter final : public OrientationFilter<T> {
     }
     q_gyro_ = q;
     q_inc_ = math::identity_quat<T>();
-    s_.heading_offset = 0;
+    set_heading(T(0));
     const Vec3 a_g = math::rotate(q_gyro_, in.acc);
     acc_lp1_ = acc_lp2_ = a_g;
     gyr_rest_lp_ = in.gyr;
     acc_rest_lp_ = in.acc;
     heading_set_ = p_.start_from_first_sample && mag_ok;
+    r_ig_ = math::rotation_matrix(q_gyro_);
     if (mag_ok) {
-      learn_reference(in.mag, true);
+      Vec3 m_i;
+      measure_field(in.mag, m_i);
+      learn_reference();
       since_mag_ = 0;
     }
+    q_out_ = compose();
     started_ = true;
   }
 
   /// Rest: gyro and accelerometer both stay close to their low-pass for
   /// rest_min_duration_s.
   void detect_rest(const ImuSample<T>& in, T dt) {
-    gyr_rest_lp_ += a_rest_ * (in.gyr - gyr_rest_lp_);
-    acc_rest_lp_ += a_rest_ * (in.acc - acc_rest_lp_);
+    const T a = a_rest_(dt);
+    gyr_rest_lp_ += a * (in.gyr - gyr_rest_lp_);
+    acc_rest_lp_ += a * (in.acc - acc_rest_lp_);
     const T tg = deg(p_.rest_gyr_threshold_dps);
     const T ta = T(p_.rest_acc_threshold);
     const bool still = (in.gyr - gyr_rest_lp_).squaredNorm() < tg * tg &&
@@ -256,12 +292,13 @@ class RobustFilter final : public OrientationFilter<T> {
   /// Turns q_inclination about a horizontal axis so that the low-passed
   /// specific force in the gyro frame points up. Returns the correction as an
   /// earth-frame rotation vector.
-  Vec3 correct_inclination(const Vec3& acc) {
+  Vec3 correct_inclination(const Vec3& acc, T dt) {
     s_.inclination_correction = 0;
     if (p_.acc_reject > 0 && std::abs(acc.norm() - T(9.81)) > T(p_.acc_reject)) return Vec3::Zero();
     const Vec3 a_g = math::rotate(q_gyro_, acc);
-    acc_lp1_ += a_acc_ * (a_g - acc_lp1_);
-    acc_lp2_ += a_acc_ * (acc_lp1_ - acc_lp2_);
+    const T a = a_acc_(dt);
+    acc_lp1_ += a * (a_g - acc_lp1_);
+    acc_lp2_ += a * (acc_lp1_ - acc_lp2_);
     const T n = acc_lp2_.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
     const Vec3 v = math::rotate(q_inc_, Vec3(acc_lp2_ / n));  // in I, should be [0 0 1]
@@ -270,23 +307,28 @@ class RobustFilter final : public OrientationFilter<T> {
     if (v[2] <= T(-0.999)) return Vec3::Zero();  // upside-down lp: leave it to the next steps
     const Quat<T> qc = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
     q_inc_ = math::quat_normalized(math::quat_multiply(qc, q_inc_));
-    const Vec3 rv_i = math::quat_to_rotation_vector(qc);
+    // Rotation vector of the (small) correction: 2 asin(|v|) ~ 2 |v| to
+    // third order, far inside the noise for a per-step correction.
+    const Vec3 rv_i = T(2) * qc.template tail<3>();
     s_.inclination_correction = rv_i.norm();
     // Express in ENU (the heading factor turns I about the vertical).
-    const T c = std::cos(s_.heading_offset), sn = std::sin(s_.heading_offset);
-    return Vec3(c * rv_i[0] - sn * rv_i[1], sn * rv_i[0] + c * rv_i[1], T(0));
+    return Vec3(head_cos_ * rv_i[0] - head_sin_ * rv_i[1], head_sin_ * rv_i[0] + head_cos_ * rv_i[1],
+                T(0));
   }
 
-  void learn_reference(const Vec3& mag, bool first) {
-    const Vec3 m_i = math::rotate(q_inc_, math::rotate(q_gyro_, mag));
-    const T h = std::hypot(m_i[0], m_i[1]);
+  /// The field in I (the earth frame up to heading), its norm and dip.
+  /// Returns the horizontal magnitude.
+  T measure_field(const Vec3& mag, Vec3& m_i) {
+    m_i = r_ig_ * mag;
+    const T h = std::sqrt(m_i[0] * m_i[0] + m_i[1] * m_i[1]);
     s_.mag_norm = m_i.norm();
     s_.mag_dip = std::atan2(m_i[2], h);
-    if (first) {
-      s_.mag_ref_norm = s_.mag_norm;
-      s_.mag_ref_dip = s_.mag_dip;
-      s_.mag_ref_valid = true;
-    }
+    return h;
+  }
+  void learn_reference() {
+    s_.mag_ref_norm = s_.mag_norm;
+    s_.mag_ref_dip = s_.mag_dip;
+    s_.mag_ref_valid = true;
   }
 
   /// Heading correction about the vertical, with disturbance checks. Returns
@@ -294,20 +336,18 @@ class RobustFilter final : public OrientationFilter<T> {
   bool correct_heading(const Vec3& mag) {
     const T dt_mag = since_mag_;
     since_mag_ = 0;
-    const Vec3 m_i = math::rotate(q_inc_, math::rotate(q_gyro_, mag));
-    const T h = std::hypot(m_i[0], m_i[1]);
-    s_.mag_norm = m_i.norm();
-    s_.mag_dip = std::atan2(m_i[2], h);
+    Vec3 m_i;
+    const T h = measure_field(mag, m_i);
     if (!(h > T(1e-6) * s_.mag_norm)) return false;  // field vertical: no azimuth
     const T azimuth = std::atan2(m_i[0], m_i[1]);  // of the field, clockwise from I's y
-    if (!s_.mag_ref_valid) learn_reference(mag, true);
+    if (!s_.mag_ref_valid) learn_reference();
 
     std::uint32_t reasons = 0;
     const bool learning = since_start_ < T(p_.mag_ref_learn_s);
     if (learning) {
       // The dip is only as good as the inclination, which is still settling
       // right after the start: learn the reference quickly, reject nothing.
-      const T a = alpha(dt_mag, p_.mag_ref_learn_s / 4);
+      const T a = a_learn_(dt_mag);
       s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
       s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
     } else if (p_.mag_rejection) {
@@ -355,19 +395,18 @@ class RobustFilter final : public OrientationFilter<T> {
       }
       // The reference follows the accepted field slowly (indoor fields vary
       // with position).
-      const T a = alpha(dt_mag, p_.mag_ref_tau);
+      const T a = a_ref_(dt_mag);
       s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
       s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
     }
 
     if (!heading_set_) {
-      s_.heading_offset = azimuth;
+      set_heading(azimuth);
       heading_set_ = true;
     } else {
-      const double tau = fast_left_ > 0 ? std::min(p_.mag_fast_tau, p_.tau_mag) : p_.tau_mag;
+      const T k = fast_left_ > 0 ? a_heading_fast_(dt_mag) : a_heading_(dt_mag);
       fast_left_ -= dt_mag;
-      const T k = alpha(dt_mag, tau);
-      s_.heading_offset = wrap(s_.heading_offset + k * s_.heading_innovation);
+      set_heading(wrap(s_.heading_offset + k * s_.heading_innovation));
     }
     flags_ |= kFlagMagUsed;
     return true;
@@ -380,7 +419,7 @@ class RobustFilter final : public OrientationFilter<T> {
       cand_valid_ = true;
       return;
     }
-    const T a = alpha(dt_mag, p_.mag_new_field_tau);
+    const T a = a_candidate_(dt_mag);
     cand_norm_ += a * (s_.mag_norm - cand_norm_);
     cand_dip_ += a * (s_.mag_dip - cand_dip_);
   }
@@ -388,31 +427,44 @@ class RobustFilter final : public OrientationFilter<T> {
   /// Kalman update of the gyro bias. correction: this step's earth-frame
   /// correction (rad); its z part is meaningful only if heading_corrected.
   void update_bias(T dt, const Vec3& correction, bool heading_corrected) {
-    // Predict: the true bias wanders (random walk).
-    const T q = deg(p_.bias_drift_dps);
-    bias_p_.diagonal().array() += q * q * dt;
-    const T s0 = deg(p_.bias_sigma_init_dps);
-    bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(s0 * s0);
-
     const T bmax = deg(p_.bias_max_dps);
-    const Mat3 r_now = math::rotation_matrix(quaternion());
+    // Sensor -> ENU: the heading turn applied to the rows of sensor -> I.
+    Mat3 r_now;
+    r_now.row(0) = head_cos_ * r_ig_.row(0) - head_sin_ * r_ig_.row(1);
+    r_now.row(1) = head_sin_ * r_ig_.row(0) + head_cos_ * r_ig_.row(1);
+    r_now.row(2) = r_ig_.row(2);
     // Low-pass the correction rate and the rotation with the same filter, so
     // that the two stay consistent (the corrections lag the drift).
     const Vec3 rate = correction / dt;
-    corr_lp_[0] += a_bias_ * (rate[0] - corr_lp_[0]);
-    corr_lp_[1] += a_bias_ * (rate[1] - corr_lp_[1]);
-    if (heading_corrected) corr_lp_[2] += a_bias_ * (rate[2] - corr_lp_[2]);
-    r_lp_ += a_bias_ * (r_now - r_lp_);
+    const T a = a_bias_(dt);
+    corr_lp_[0] += a * (rate[0] - corr_lp_[0]);
+    corr_lp_[1] += a * (rate[1] - corr_lp_[1]);
+    if (heading_corrected) corr_lp_[2] += a * (rate[2] - corr_lp_[2]);
+    r_lp_ += a * (r_now - r_lp_);
+    if (s_.rest) corr_lp_.setZero();  // at rest the corrections say nothing new
+
+    // The Kalman step runs at most every kBiasStep seconds whatever the sample
+    // rate (the bias changes over minutes): one cost per second at 100 Hz and
+    // at 1 kHz. Its noise terms scale with the time it covers.
+    bias_elapsed_ += dt;
+    if (bias_elapsed_ < T(kBiasStep)) return;
+    const T dtk = bias_elapsed_;
+    bias_elapsed_ = 0;
+
+    // Predict: the true bias wanders (random walk).
+    const T q = deg(p_.bias_drift_dps);
+    bias_p_.diagonal().array() += q * q * dtk;
+    const T s0 = deg(p_.bias_sigma_init_dps);
+    bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(s0 * s0);
 
     if (s_.rest && p_.bias_at_rest) {
       // z = low-passed gyro = b + noise; H = I. R = density^2 / dt keeps the
       // information per second independent of the rate.
       const T rn = deg(p_.bias_rest_noise);
-      const Mat3 s = bias_p_ + Mat3::Identity() * (rn * rn / dt);
+      const Mat3 s = bias_p_ + Mat3::Identity() * (rn * rn / dtk);
       const Mat3 k = bias_p_ * s.inverse();
       s_.bias += k * (gyr_rest_lp_ - s_.bias);
       bias_p_ = (Mat3::Identity() - k) * bias_p_;
-      corr_lp_.setZero();
     } else if (!s_.rest && p_.bias_in_motion &&
                corr_lp_.template head<2>().squaredNorm() < T(4) * bmax * bmax) {
       // (A correction far faster than any plausible bias is the filter
@@ -421,7 +473,7 @@ class RobustFilter final : public OrientationFilter<T> {
       // corrections cancel it: -corr_lp = r_lp e. Heading rows count only
       // while the magnetometer is in use.
       const T mn = deg(p_.bias_motion_noise);
-      Vec3 rdiag = Vec3::Constant(mn * mn / dt);
+      Vec3 rdiag = Vec3::Constant(mn * mn / dtk);
       if (!p_.use_magnetometer || s_.mag_disturbed || !heading_set_) rdiag[2] = T(1e12);
       const Mat3 s = r_lp_ * bias_p_ * r_lp_.transpose() + Mat3(rdiag.asDiagonal());
       const Mat3 k = bias_p_ * r_lp_.transpose() * s.inverse();
@@ -439,12 +491,17 @@ class RobustFilter final : public OrientationFilter<T> {
   std::uint32_t flags_ = 0;
   Quat<T> q_gyro_, q_inc_;
   Vec3 acc_lp1_, acc_lp2_, gyr_rest_lp_, acc_rest_lp_, corr_lp_;
-  Mat3 r_lp_, bias_p_;
+  Mat3 r_lp_, bias_p_, r_ig_ = Mat3::Identity();
   bool heading_set_ = false;
   T fast_left_ = 0, since_mag_ = 0, since_start_ = 0, start_wait_ = 0;
   T cand_norm_ = 0, cand_dip_ = 0;
+  T bias_elapsed_ = 0;
+  static constexpr double kBiasStep = 0.0095;  // s: just under 100 Hz's step
   bool cand_valid_ = false;
-  T cached_dt_ = -1, a_acc_ = 0, a_rest_ = 0, a_bias_ = 0;
+  Quat<T> q_head_, q_out_;
+  T head_cos_ = 1, head_sin_ = 0;
+  detail::LowPassCoefficient<T> a_acc_, a_rest_, a_bias_, a_ref_, a_learn_, a_heading_,
+      a_heading_fast_, a_candidate_;
 };
 
 }  // namespace mimu::fusion
