@@ -301,14 +301,20 @@ class RobustFilter final : public OrientationFilter<T> {
     acc_lp2_ += a * (acc_lp1_ - acc_lp2_);
     const T n = acc_lp2_.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
-    const Vec3 v = math::rotate(q_inc_, Vec3(acc_lp2_ / n));  // in I, should be [0 0 1]
-    // Shortest rotation taking v onto up, about (v x up) = (v_y, -v_x, 0):
-    // q = normalise([1 + v_z, v_y, -v_x, 0]), no trigonometry needed.
+    const Vec3 v = acc_lp2_ / n;  // in G
+    // q_inclination is the shortest rotation taking v onto up, about
+    // (v x up) = (v_y, -v_x, 0): q = normalise([1 + v_z, v_y, -v_x, 0]), no
+    // trigonometry needed. It is recomputed from v every step rather than
+    // corrected step by step: chained corrections about ever-changing
+    // horizontal axes would add up to a turn about the vertical (the
+    // geometric phase of the path), a heading drift under strong shaking.
     if (v[2] <= T(-0.999)) return Vec3::Zero();  // upside-down lp: leave it to the next steps
-    const Quat<T> qc = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
-    q_inc_ = math::quat_normalized(math::quat_multiply(qc, q_inc_));
-    // Rotation vector of the (small) correction: 2 asin(|v|) ~ 2 |v| to
-    // third order, far inside the noise for a per-step correction.
+    const Quat<T> q_new = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
+    Quat<T> qc = math::quat_multiply(q_new, math::quat_conjugate(q_inc_));
+    if (qc[0] < T(0)) qc = -qc;
+    q_inc_ = q_new;
+    // Rotation vector of this step's (small) change: 2 asin(|qc_v|) ~
+    // 2 |qc_v| to third order, far inside the noise for one step.
     const Vec3 rv_i = T(2) * qc.template tail<3>();
     s_.inclination_correction = rv_i.norm();
     // Express in ENU (the heading factor turns I about the vertical).
