@@ -3,6 +3,7 @@
 // metrics end to end; EKF#2 stays within its measured accuracy.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -70,7 +71,8 @@ TEST(Broad, Ekf2RegressionOnTunedAndHeldOutTrials) {
       recs.push_back(r);
   }
   ASSERT_EQ(recs.size(), 3u);
-  eval::RunOptions opt;  // defaults: EKF#2, static gyro bias, double
+  eval::RunOptions opt;  // EKF#2 with its defaults: static gyro bias, double
+  opt.filter = "ekf2";
   const auto res = eval::evaluate_trials(recs, opt, 2);
   // Bounds: the measured figures (README, "Accuracy") plus 0.1 degree.
   EXPECT_LT(res[0].errors.total_rmse_deg, 5.90 /* measured 5.800 */);
@@ -83,8 +85,45 @@ TEST(Broad, Ekf2RegressionOnTunedAndHeldOutTrials) {
     EXPECT_NEAR(res_f[i].errors.total_rmse_deg, res[i].errors.total_rmse_deg, 0.05) << res[i].name;
 }
 
+/// The default filter on all 17 trials: beats VQF's published 2.59 degrees
+/// (mean total RMSE, VQF defaults) with one parameter set, on the trials it
+/// was tuned on and on those it was not.
+TEST(Broad, RobustFilterRegressionOnAllTrials) {
+  if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
+  eval::RunOptions opt;  // the default filter: robust, double
+  ASSERT_EQ(opt.filter, "robust");
+  ASSERT_EQ(fusion::filter_names().front(), "robust");
+  const auto res = eval::evaluate_trials(all_trials(), opt, 2);
+  ASSERT_EQ(res.size(), 17u);
+  std::vector<eval::TrialResult> held_out, disturbed;
+  for (const auto& r : res) {
+    const auto& h = eval::broad_holdout_trials();
+    if (std::find(h.begin(), h.end(), r.name) != h.end()) held_out.push_back(r);
+    if (r.name.find("_disturbed_") != std::string::npos) disturbed.push_back(r);
+  }
+  // Bounds: the measured figures (README, "Accuracy") plus 0.05 degree.
+  EXPECT_LT(eval::mean_errors(res).total_rmse_deg, 1.945 /* measured 1.895 */);
+  EXPECT_LT(eval::mean_errors(res).heading_rmse_deg, 1.70 /* measured 1.649 */);
+  EXPECT_LT(eval::mean_errors(held_out).total_rmse_deg, 2.095 /* measured 2.045 */);
+  EXPECT_LT(eval::mean_errors(disturbed).total_rmse_deg, 2.195 /* measured 2.144 */);
+  // The float build agrees with the double build on real data.
+  opt.single_precision = true;
+  const auto res_f = eval::evaluate_trials(all_trials(), opt, 2);
+  for (std::size_t i = 0; i < res.size(); ++i)
+    EXPECT_NEAR(res_f[i].errors.total_rmse_deg, res[i].errors.total_rmse_deg, 0.02) << res[i].name;
+}
+
+/// 6D: without the magnetometer, inclination is as good as in 9D.
+TEST(Broad, RobustFilterSixDKeepsInclination) {
+  if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
+  eval::RunOptions opt;
+  opt.use_magnetometer = false;
+  const auto m = eval::mean_errors(eval::evaluate_trials(all_trials(), opt, 2));
+  EXPECT_LT(m.inclination_rmse_deg, 0.89 /* measured 0.840 */);
+}
+
 TEST(Broad, ShippedDefaultsAreTheTunerOutput) {
-  for (const char* f : {"ekf1", "ekf2"}) {
+  for (const char* f : {"ekf1", "ekf2", "robust"}) {
     std::ifstream in(std::string(MIMU_SOURCE_DIR) + "/config/" + f + "_tuned.json");
     ASSERT_TRUE(in) << f;
     const auto tuned = nlohmann::json::parse(in);

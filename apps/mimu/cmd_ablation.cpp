@@ -30,11 +30,11 @@ std::vector<Variant> robust_variants() {
   return {
       {"full", "the shipped defaults", nlohmann::json::object()},
       {"no motion bias", "gyro bias only from rest", {{"bias_in_motion", false}}},
-      {"no bias", "no gyro-bias estimate at all", {{"bias_in_motion", false}, {"bias_at_rest", false}}},
+      {"no bias",
+       "no gyro-bias estimate at all",
+       {{"bias_in_motion", false}, {"bias_at_rest", false}}},
       {"no rejection", "every magnetometer sample used", {{"mag_rejection", false}}},
-      {"short acc low-pass",
-       "tau_acc = 0.1 s: the accelerometer nearly as is",
-       {{"tau_acc", 0.1}}},
+      {"short acc low-pass", "tau_acc = 0.1 s: the accelerometer nearly as is", {{"tau_acc", 0.1}}},
       {"fast heading", "tau_mag = 1 s", {{"tau_mag", 1.0}}},
       {"repeated mag rows", "BROAD's held magnetometer rows fed as new samples",
        nlohmann::json::object(), true, false},
@@ -62,8 +62,8 @@ void add_ablation_command(CLI::App& app) {
     const auto groups = eval::read_trial_groups(
         (std::filesystem::path(files.front()).parent_path() / "trials.json").string());
     const std::vector<std::string> columns = {
-        "all_trials", "undisturbed", "rotation",          "translation",    "combined", "slow",
-        "fast",       "tapping",     "vibration",         "stationary_magnet", "attached_magnet"};
+        "all_trials", "undisturbed", "rotation",  "translation",       "combined",       "slow",
+        "fast",       "tapping",     "vibration", "stationary_magnet", "attached_magnet"};
     const std::string sep = args->markdown ? " | " : " ";
     std::string header = args->markdown ? "| variant" : fmt::format("{:<20}", "variant");
     for (const auto& c : columns)
@@ -86,11 +86,13 @@ void add_ablation_command(CLI::App& app) {
         std::vector<eval::TrialResult> in_group;
         for (const auto& r : results) {
           const auto it = groups.find(r.name);
-          if (it != groups.end() && std::find(it->second.begin(), it->second.end(), c) != it->second.end())
+          if (it != groups.end() &&
+              std::find(it->second.begin(), it->second.end(), c) != it->second.end())
             in_group.push_back(r);
         }
         const std::string cell =
-            in_group.empty() ? "-" : fmt::format("{:.2f}", eval::mean_errors(in_group).total_rmse_deg);
+            in_group.empty() ? "-"
+                             : fmt::format("{:.2f}", eval::mean_errors(in_group).total_rmse_deg);
         row += sep + (args->markdown ? cell : fmt::format("{:>9}", cell));
       }
       fmt::print("{}{}\n", row, args->markdown ? " |" : "");

@@ -25,12 +25,13 @@ nlohmann::json read_json_file(const std::string& path);
 
 /// Filter options shared by fuse, eval and tune.
 struct FilterOptions {
-  std::string filter = "ekf2";
+  std::string filter = "robust";
   std::string params_file;
   std::string calibration_file;
   std::string gyro_bias = "default";  // default | static | none
   bool single_precision = false;
   bool no_mag = false;
+  bool offline = false;
   std::string mag_repeats = "default";  // default | skip | use
   void add_to(CLI::App& cmd);
   eval::RunOptions to_run_options() const;

@@ -32,6 +32,8 @@ void FilterOptions::add_to(CLI::App& cmd) {
       ->capture_default_str();
   cmd.add_flag("--float", single_precision, "Run the single-precision build of the filter");
   cmd.add_flag("--no-mag", no_mag, "Ignore the magnetometer (6D)");
+  cmd.add_flag("--offline", offline,
+               "Recorded data only: blend a forward and a time-reversed pass (acausal)");
   cmd.add_option("--mag-repeats", mag_repeats,
                  "A magnetometer row equal to the previous one: skip it as a held value, or use "
                  "it; default: skip for ekf1/ekf2, use for the baselines")
@@ -64,6 +66,7 @@ eval::RunOptions FilterOptions::to_run_options() const {
   if (gyro_bias == "none") o.static_gyro_bias = false;
   o.single_precision = single_precision;
   o.use_magnetometer = !no_mag;
+  o.offline = offline;
   if (mag_repeats == "skip") o.repeated_mag_as_missing = true;
   if (mag_repeats == "use") o.repeated_mag_as_missing = false;
   return o;

@@ -7,42 +7,87 @@ namespace mimu::eval {
 
 namespace {
 
+/// One causal pass over the recording, forward in time or backward (time
+/// reversed: the gyro changes sign, accelerometer and magnetometer do not).
+/// Fills quat and flags at the recording's sample indices.
 template <typename T>
-io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
+std::unique_ptr<fusion::OrientationFilter<T>> run_pass(
+    const io::Recording& rec, const RunOptions& opt, bool backward,
+    std::vector<Eigen::Vector4d>& quat, std::vector<std::uint32_t>& flags,
+    const fusion::OrientationFilter<T>* seed = nullptr) {
   auto filter = fusion::make_filter<T>(opt.filter, opt.params);
+  // The robust filter's backward pass starts from what the forward pass
+  // learned (bias, magnetic reference) rather than from nothing.
+  using Robust = fusion::RobustFilter<T>;
+  if (auto* r = dynamic_cast<Robust*>(filter.get()); r && seed)
+    if (auto* s = dynamic_cast<const Robust*>(seed)) r->seed_from(*s, backward);
   const bool use_bias =
       opt.static_gyro_bias.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter));
   const bool skip_repeats = opt.repeated_mag_as_missing.value_or(
       fusion::skips_repeated_magnetometer_by_default(opt.filter));
   fusion::StaticGyroBias<T> bias(fusion::gyro_bias_params_from_json(opt.gyro_bias_params));
 
-  io::Estimates est;
-  est.filter = opt.filter;
   const std::size_t n = rec.size();
-  est.time_ns = rec.time_ns;
-  est.quat.resize(n);
-  est.flags.resize(n);
+  quat.resize(n);
+  flags.resize(n);
+  const std::int64_t t_end = n ? rec.time_ns.back() : 0;
   fusion::ImuSample<T> s;
-  for (std::size_t i = 0; i < n; ++i) {
+  std::int64_t prev_t = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t i = backward ? n - 1 - k : k;
     Eigen::Vector3d gyr = rec.gyr[i], acc = rec.acc[i], mag = rec.mag[i];
     if (opt.calibration) {
       gyr = opt.calibration->gyr.apply(gyr);
       acc = opt.calibration->acc.apply(acc);
       mag = opt.calibration->mag.apply(mag);
     }
-    s.t_ns = rec.time_ns[i];
-    s.gyr = gyr.cast<T>();
+    s.t_ns = backward ? t_end - rec.time_ns[i] : rec.time_ns[i];
+    s.gyr = (backward ? -gyr : gyr).cast<T>();
     s.acc = acc.cast<T>();
     s.has_mag = opt.use_magnetometer && !rec.mag[i].array().isNaN().all();
-    if (s.has_mag && skip_repeats && i > 0 && rec.mag[i] == rec.mag[i - 1]) s.has_mag = false;
+    // A held row repeats the sample before it in recording order; in a
+    // backward pass the last row of a run of equal rows is met first.
+    const std::size_t j = backward ? i + 1 : i - 1;
+    if (s.has_mag && skip_repeats && k > 0 && rec.mag[i] == rec.mag[j]) s.has_mag = false;
     s.mag = mag.cast<T>();
     if (use_bias) {
-      const T dt = i == 0 ? T(0) : T(static_cast<double>(s.t_ns - rec.time_ns[i - 1]) * 1e-9);
+      const T dt = k == 0 ? T(0) : T(static_cast<double>(s.t_ns - prev_t) * 1e-9);
       s.gyr -= bias.update(s.gyr, s.acc, dt);
     }
+    prev_t = s.t_ns;
     filter->update(s);
-    est.quat[i] = filter->quaternion().template cast<double>();
-    est.flags[i] = filter->flags();
+    quat[i] = filter->quaternion().template cast<double>();
+    flags[i] = filter->flags();
+  }
+  return filter;
+}
+
+template <typename T>
+io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
+  io::Estimates est;
+  est.filter = opt.filter;
+  est.time_ns = rec.time_ns;
+  const auto forward = run_pass<T>(rec, opt, false, est.quat, est.flags);
+  if (!opt.offline) return est;
+
+  // Offline: a backward pass too, and per sample a blend of the two. Each
+  // pass is trusted by how long it has been running (capped at
+  // kSettle): the forward one near the end, the backward one near the start,
+  // both equally in between, so that their lags, of opposite sign, cancel.
+  std::vector<Eigen::Vector4d> back;
+  std::vector<std::uint32_t> back_flags;
+  run_pass<T>(rec, opt, true, back, back_flags, forward.get());
+  constexpr double kSettle = 10.0;  // s
+  const std::size_t n = rec.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const double since_start = static_cast<double>(rec.time_ns[i] - rec.time_ns.front()) * 1e-9;
+    const double to_end = static_cast<double>(rec.time_ns.back() - rec.time_ns[i]) * 1e-9;
+    const double wf = std::min(since_start, kSettle) + 1e-9, wb = std::min(to_end, kSettle) + 1e-9;
+    Eigen::Vector4d qb = back[i];
+    if (qb.dot(est.quat[i]) < 0) qb = -qb;  // the same rotation, nearer sign
+    // Normalised linear blend: slerp to second order for estimates degrees apart.
+    est.quat[i] = math::quat_normalized<double>((wf * est.quat[i] + wb * qb) / (wf + wb));
+    est.flags[i] |= back_flags[i];
   }
   return est;
 }

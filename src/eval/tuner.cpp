@@ -36,19 +36,24 @@ std::vector<TunedParameter> default_tuned_parameters(const std::string& filter) 
             {"/init_duration_s", 0.05, 20.0},
             {"/p0", 1e-8, 1.0}};
   if (filter == "robust")
+    // Not tuned: the gyro's own properties, i.e. the bias prior and clamp
+    // (bias_sigma_init_dps, bias_max_dps), its noise at rest
+    // (bias_rest_noise) and bias random walk (bias_drift_dps). They belong
+    // to the sensor (datasheet, Allan deviation), not to BROAD: tuned, they
+    // shrink to fit BROAD's calibrated gyros and the rest estimate stops
+    // averaging.
     return {{"/tau_acc", 0.2, 30.0},
             {"/tau_mag", 0.5, 200.0},
-            {"/bias_drift_dps", 1e-5, 1.0},
             {"/bias_motion_noise", 1e-3, 10.0},
-            {"/bias_rest_noise", 1e-4, 1.0},
             {"/bias_tau_lp", 0.005, 30.0},
-            {"/bias_sigma_init_dps", 0.01, 5.0},
             {"/rest_gyr_threshold_dps", 0.1, 20.0},
             {"/rest_acc_threshold", 0.01, 5.0},
             {"/rest_min_duration_s", 0.1, 10.0},
+            {"/rest_tau_lp", 0.05, 5.0},
             {"/mag_norm_threshold", 0.01, 1.0},
             {"/mag_dip_threshold_deg", 0.5, 60.0},
             {"/mag_ref_tau", 0.5, 1000.0},
+            {"/mag_ref_learn_s", 0.1, 20.0},
             {"/mag_min_undisturbed_s", 0.01, 30.0},
             {"/mag_max_rejection_s", 1.0, 1000.0},
             {"/mag_new_field_tau", 0.1, 100.0}};

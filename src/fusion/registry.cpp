@@ -88,7 +88,7 @@ json adaptive_json(const AdaptiveVariance& a) {
 }  // namespace
 
 const std::vector<std::string>& filter_names() {
-  static const std::vector<std::string> names = {"ekf2", "robust", "ekf1", "madgwick", "mahony"};
+  static const std::vector<std::string> names = {"robust", "ekf2", "ekf1", "madgwick", "mahony"};
   return names;
 }
 

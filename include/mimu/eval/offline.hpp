@@ -13,7 +13,7 @@
 namespace mimu::eval {
 
 struct RunOptions {
-  std::string filter = "ekf2";
+  std::string filter = "robust";
   nlohmann::json params = nlohmann::json::object();  // subset of fusion::default_params(filter)
   /// In-field static gyro bias (section 4.2) before the filter; unset: the
   /// filter's default (fusion::uses_static_gyro_bias_by_default).
@@ -28,6 +28,9 @@ struct RunOptions {
   /// off for the baselines (BROAD's published runs fed every row).
   std::optional<bool> repeated_mag_as_missing;
   std::optional<sensor::NodeCalibration> calibration;  // applied to raw readings
+  /// Acausal, for recorded data: a forward and a backward (time-reversed)
+  /// pass of the same filter, blended per sample. Not for real time.
+  bool offline = false;
 };
 
 /// Runs a filter over a recording. Quaternions are relative to ENU; flags are

@@ -52,40 +52,48 @@ namespace mimu::fusion {
 
 /// Parameters of the robust filter. All gains are time constants (seconds) or
 /// noise densities, never per-sample values. Defaults: `mimu tune --filter
-/// robust` on the BROAD tuning split (config/robust_tuned.json).
+/// robust --params config/robust_start.json --max-sweeps 30` (the hand-set
+/// start) on the BROAD tuning split, = config/robust_tuned.json. The tuner
+/// settles on a large bias_motion_noise and bias_tau_lp, i.e. it weights the
+/// in-motion bias estimate very little on BROAD (README "Ablation").
 struct RobustParams {
-  bool use_magnetometer = true;  // false: 6D mode (heading from the gyro alone)
-  double tau_acc = 3.0;          // s: low-pass of specific force in the gyro frame
-  double tau_mag = 9.0;          // s: heading follows the magnetometer with this time constant
+  bool use_magnetometer = true;         // false: 6D mode (heading from the gyro alone)
+  double tau_acc = 2.7510121296140135;  // s: low-pass of specific force in the gyro frame
+  double tau_mag =
+      23.343111983718178;   // s: heading follows the magnetometer with this time constant
   double acc_reject = 0.0;  // m/s^2: | |a| - g | above this is an impact, not fed (0: off)
 
   // Gyro bias (Kalman filter, sensor frame).
   bool bias_at_rest = true;
   bool bias_in_motion = true;
-  double bias_sigma_init_dps = 0.5;    // deg/s: prior standard deviation
-  double bias_drift_dps = 0.01;        // deg/s per sqrt(s): random walk of the true bias
-  double bias_motion_noise = 0.2;      // deg/s * sqrt(s): density of the motion measurement
-  double bias_rest_noise = 0.02;       // deg/s * sqrt(s): density of the rest measurement
-  double bias_tau_lp = 1.0;            // s: low-pass of the corrections read as bias
-  double bias_max_dps = 2.0;           // deg/s: |bias| is clamped to this
-  double rest_gyr_threshold_dps = 2.0;  // deg/s: gyro deviation from its low-pass at rest
-  double rest_acc_threshold = 0.5;      // m/s^2: accelerometer deviation from its low-pass
-  double rest_tau_lp = 0.5;             // s: the low-pass the deviations are taken from
-  double rest_min_duration_s = 1.5;     // s: this long below both thresholds is rest
+  double bias_sigma_init_dps = 0.5;  // deg/s: prior standard deviation
+  double bias_drift_dps = 0.01;      // deg/s per sqrt(s): random walk of the true bias
+  double bias_motion_noise =
+      2.690868528811886;                      // deg/s * sqrt(s): density of the motion measurement
+  double bias_rest_noise = 0.02;              // deg/s * sqrt(s): density of the rest measurement
+  double bias_tau_lp = 0.005524271728019898;  // s: low-pass of the corrections read as bias
+  double bias_max_dps = 2.0;                  // deg/s: |bias| is clamped to this
+  double rest_gyr_threshold_dps =
+      9.513656920021768;  // deg/s: gyro deviation from its low-pass at rest
+  double rest_acc_threshold =
+      0.9170040432046713;                   // m/s^2: accelerometer deviation from its low-pass
+  double rest_tau_lp = 0.4204482076268573;  // s: the low-pass the deviations are taken from
+  double rest_min_duration_s = 0.75;        // s: this long below both thresholds is rest
 
   // Magnetic disturbance handling.
   bool mag_rejection = true;
-  double mag_norm_threshold = 0.1;          // relative deviation of |m| from the reference
-  double mag_dip_threshold_deg = 10.0;      // deg: dip deviation from the reference
-  double mag_innovation_threshold_deg = 0;  // deg: heading innovation (0: off)
-  double mag_ref_tau = 30.0;                // s: the reference follows accepted samples
-  double mag_ref_learn_s = 2.0;             // s: after the start, every sample teaches the reference
-  double mag_min_undisturbed_s = 0.5;       // s: undisturbed this long before samples count
-  double mag_max_rejection_s = 60.0;        // s: a steady new field is accepted after this
-  double mag_new_field_tau = 3.0;           // s: low-pass of the candidate new field
-  double mag_fast_tau = 1.0;                // s: heading time constant right after re-acceptance
-  double mag_fast_duration_s = 0.0;         // s: how long the fast time constant is used (0: off)
-  bool start_from_first_sample = true;      // false: identity start, as the paper
+  double mag_norm_threshold = 0.23784142300054423;  // relative deviation of |m| from the reference
+  double mag_dip_threshold_deg = 40.0;              // deg: dip deviation from the reference
+  double mag_innovation_threshold_deg = 0.0;        // deg: heading innovation (0: off)
+  double mag_ref_tau = 30.0;                        // s: the reference follows accepted samples
+  double mag_ref_learn_s = 2.0;  // s: after the start, every sample teaches the reference
+  double mag_min_undisturbed_s =
+      0.9170040432046713;               // s: undisturbed this long before samples count
+  double mag_max_rejection_s = 60.0;    // s: a steady new field is accepted after this
+  double mag_new_field_tau = 3.0;       // s: low-pass of the candidate new field
+  double mag_fast_tau = 1.0;            // s: heading time constant right after re-acceptance
+  double mag_fast_duration_s = 0.0;     // s: how long the fast time constant is used (0: off)
+  bool start_from_first_sample = true;  // false: identity start, as the paper
 };
 
 /// What the filter knows beyond the quaternion (x-io Fusion-style internal
@@ -95,18 +103,18 @@ struct RobustState {
   math::Vec3<T> bias = math::Vec3<T>::Zero();        // rad/s, sensor frame
   math::Vec3<T> bias_sigma = math::Vec3<T>::Zero();  // rad/s, sqrt(diag P)
   bool rest = false;
-  T rest_duration = 0;        // s
-  T heading_offset = 0;       // rad: delta, the rotation I -> ENU about the vertical
+  T rest_duration = 0;           // s
+  T heading_offset = 0;          // rad: delta, the rotation I -> ENU about the vertical
   T inclination_correction = 0;  // rad: size of this step's inclination correction
-  T heading_innovation = 0;   // rad: last magnetometer azimuth minus delta
-  T mag_norm = 0;             // |m| of the last magnetometer sample
-  T mag_dip = 0;              // rad, dip of the last sample (negative: field points down)
-  T mag_ref_norm = 0;         // learned reference
-  T mag_ref_dip = 0;          // rad
+  T heading_innovation = 0;      // rad: last magnetometer azimuth minus delta
+  T mag_norm = 0;                // |m| of the last magnetometer sample
+  T mag_dip = 0;                 // rad, dip of the last sample (negative: field points down)
+  T mag_ref_norm = 0;            // learned reference
+  T mag_ref_dip = 0;             // rad
   bool mag_ref_valid = false;
   bool mag_disturbed = false;
-  T mag_disturbed_duration = 0;  // s
-  T mag_undisturbed_duration = 0;  // s
+  T mag_disturbed_duration = 0;          // s
+  T mag_undisturbed_duration = 0;        // s
   std::uint32_t mag_reject_reasons = 0;  // kFlagMagDisturbed* bits of the last mag sample
 };
 
@@ -176,12 +184,29 @@ class RobustFilter final : public OrientationFilter<T> {
     since_start_ = 0;
     start_wait_ = 0;
     bias_elapsed_ = 0;
+    seeded_reference_ = false;
     cand_norm_ = cand_dip_ = 0;
     cand_valid_ = false;
     s_ = RobustState<T>{};
     s_.bias_sigma.setConstant(s0);
     set_heading(T(0));
     q_out_ = math::identity_quat<T>();
+  }
+
+  /// Start (or continue) with what another run of the filter learned: its
+  /// gyro bias and uncertainty and its magnetic reference. For the backward
+  /// pass of an offline run, seeded from the forward pass's end (time runs
+  /// backwards there, so the bias changes sign: time_reversed = true).
+  void seed_from(const RobustFilter& other, bool time_reversed) {
+    s_.bias = time_reversed ? Vec3(-other.s_.bias) : other.s_.bias;
+    bias_p_ = other.bias_p_;
+    s_.bias_sigma = other.s_.bias_sigma;
+    if (other.s_.mag_ref_valid) {
+      s_.mag_ref_norm = other.s_.mag_ref_norm;
+      s_.mag_ref_dip = other.s_.mag_ref_dip;
+      s_.mag_ref_valid = true;
+      seeded_reference_ = true;
+    }
   }
 
   /// Forget the heading: the next accepted magnetometer sample sets it fully.
@@ -243,7 +268,8 @@ class RobustFilter final : public OrientationFilter<T> {
     head_sin_ = T(2) * c * sn;
   }
   Quat<T> compose() const {
-    return math::quat_normalized(math::quat_multiply(q_head_, math::quat_multiply(q_inc_, q_gyro_)));
+    return math::quat_normalized(
+        math::quat_multiply(q_head_, math::quat_multiply(q_inc_, q_gyro_)));
   }
 
   void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
@@ -268,7 +294,7 @@ class RobustFilter final : public OrientationFilter<T> {
     if (mag_ok) {
       Vec3 m_i;
       measure_field(in.mag, m_i);
-      learn_reference();
+      if (!seeded_reference_) learn_reference();
       since_mag_ = 0;
     }
     q_out_ = compose();
@@ -283,7 +309,10 @@ class RobustFilter final : public OrientationFilter<T> {
     acc_rest_lp_ += a * (in.acc - acc_rest_lp_);
     const T tg = deg(p_.rest_gyr_threshold_dps);
     const T ta = T(p_.rest_acc_threshold);
+    // Deviation from the low-pass alone would take a slow, smooth turn for
+    // rest: the mean rate (bias removed) must be small as well.
     const bool still = (in.gyr - gyr_rest_lp_).squaredNorm() < tg * tg &&
+                       (gyr_rest_lp_ - s_.bias).squaredNorm() < tg * tg &&
                        (in.acc - acc_rest_lp_).squaredNorm() < ta * ta;
     s_.rest_duration = still ? s_.rest_duration + dt : T(0);
     s_.rest = s_.rest_duration >= T(p_.rest_min_duration_s);
@@ -318,8 +347,8 @@ class RobustFilter final : public OrientationFilter<T> {
     const Vec3 rv_i = T(2) * qc.template tail<3>();
     s_.inclination_correction = rv_i.norm();
     // Express in ENU (the heading factor turns I about the vertical).
-    return Vec3(head_cos_ * rv_i[0] - head_sin_ * rv_i[1], head_sin_ * rv_i[0] + head_cos_ * rv_i[1],
-                T(0));
+    return Vec3(head_cos_ * rv_i[0] - head_sin_ * rv_i[1],
+                head_sin_ * rv_i[0] + head_cos_ * rv_i[1], T(0));
   }
 
   /// The field in I (the earth frame up to heading), its norm and dip.
@@ -345,11 +374,11 @@ class RobustFilter final : public OrientationFilter<T> {
     Vec3 m_i;
     const T h = measure_field(mag, m_i);
     if (!(h > T(1e-6) * s_.mag_norm)) return false;  // field vertical: no azimuth
-    const T azimuth = std::atan2(m_i[0], m_i[1]);  // of the field, clockwise from I's y
+    const T azimuth = std::atan2(m_i[0], m_i[1]);    // of the field, clockwise from I's y
     if (!s_.mag_ref_valid) learn_reference();
 
     std::uint32_t reasons = 0;
-    const bool learning = since_start_ < T(p_.mag_ref_learn_s);
+    const bool learning = !seeded_reference_ && since_start_ < T(p_.mag_ref_learn_s);
     if (learning) {
       // The dip is only as good as the inclination, which is still settling
       // right after the start: learn the reference quickly, reject nothing.
@@ -396,7 +425,8 @@ class RobustFilter final : public OrientationFilter<T> {
           return false;
         }
         s_.mag_disturbed = false;
-        if (s_.mag_disturbed_duration > T(p_.mag_fast_duration_s)) fast_left_ = T(p_.mag_fast_duration_s);
+        if (s_.mag_disturbed_duration > T(p_.mag_fast_duration_s))
+          fast_left_ = T(p_.mag_fast_duration_s);
         s_.mag_disturbed_duration = 0;
       }
       // The reference follows the accepted field slowly (indoor fields vary
@@ -502,6 +532,7 @@ class RobustFilter final : public OrientationFilter<T> {
   T fast_left_ = 0, since_mag_ = 0, since_start_ = 0, start_wait_ = 0;
   T cand_norm_ = 0, cand_dip_ = 0;
   T bias_elapsed_ = 0;
+  bool seeded_reference_ = false;
   static constexpr double kBiasStep = 0.0095;  // s: just under 100 Hz's step
   bool cand_valid_ = false;
   Quat<T> q_head_, q_out_;
