@@ -36,6 +36,9 @@ endif()
 add_subdirectory(src)
 add_subdirectory(apps/mimu)
 
+# Node firmware for the Cortex-M4F, tested under QEMU (docs/firmware.md).
+include(firmware/host.cmake)
+
 if(MIMU_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)

@@ -1,6 +1,9 @@
 # Every tests/*_test.cpp is one GoogleTest binary, registered with CTest.
 include(GoogleTest)
 file(GLOB MIMU_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(NOT MIMU_FIRMWARE)
+  list(FILTER MIMU_TEST_SOURCES EXCLUDE REGEX "/firmware_test\\.cpp$")
+endif()
 foreach(src ${MIMU_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
@@ -13,3 +16,18 @@ foreach(src ${MIMU_TEST_SOURCES})
     MIMU_CLI_PATH="$<TARGET_FILE:mimu_cli>")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()
+
+# The firmware test runs the cross-built node under QEMU and the same filters
+# on the host, on the same generated sequence (firmware/host.cmake).
+if(MIMU_FIRMWARE)
+  add_dependencies(firmware_test mimu_firmware)
+  target_include_directories(firmware_test PRIVATE ${PROJECT_SOURCE_DIR}/firmware/include)
+  target_compile_definitions(firmware_test PRIVATE
+    MIMU_QEMU_ARM="${MIMU_QEMU_ARM}"
+    MIMU_ARM_NM="${MIMU_ARM_NM}"
+    MIMU_FIRMWARE_DIR="${MIMU_FIRMWARE_DIR}")
+  if(MIMU_FIRMWARE_SEQUENCE)
+    target_sources(firmware_test PRIVATE ${MIMU_FIRMWARE_SEQUENCE})
+    target_compile_definitions(firmware_test PRIVATE MIMU_FIRMWARE_HAVE_SEQUENCE=1)
+  endif()
+endif()
