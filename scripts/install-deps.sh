@@ -6,5 +6,7 @@ apt-get update -qq
 apt-get install -y -qq --no-install-recommends \
   ca-certificates cmake ninja-build g++ pkg-config \
   libeigen3-dev libhdf5-dev libcli11-dev nlohmann-json3-dev libfmt-dev \
-  libgtest-dev libgmock-dev libbenchmark-dev >/dev/null
+  libgtest-dev libgmock-dev libbenchmark-dev \
+  gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm \
+  >/dev/null
 echo "mimu: build dependencies installed"

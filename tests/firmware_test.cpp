@@ -92,8 +92,8 @@ TEST(Firmware, ImagesLinkNoHeap) {
     std::istringstream in(r.output);
     for (std::string line; std::getline(in, line);) {
       const std::string sym = line.substr(line.find_last_of(' ') + 1);
-      for (const char* bad : {"malloc", "_malloc_r", "free", "_free_r", "_sbrk", "_sbrk_r",
-                              "_Znwj", "_Znaj", "calloc", "realloc"})
+      for (const char* bad : {"malloc", "_malloc_r", "free", "_free_r", "_sbrk", "_sbrk_r", "_Znwj",
+                              "_Znaj", "calloc", "realloc"})
         EXPECT_NE(sym, bad) << elf << " links " << sym;
     }
   }
@@ -177,9 +177,10 @@ void expect_node_matches_host() {
     }
     exact += same ? 1 : 0;
   }
-  std::printf("%s: node vs host float, largest quaternion component difference %.3g, %zu of %zu "
-              "steps bit-identical\n",
-              name.c_str(), max_diff, exact, fw::kSequenceLength);
+  std::printf(
+      "%s: node vs host float, largest quaternion component difference %.3g, %zu of %zu "
+      "steps bit-identical\n",
+      name.c_str(), max_diff, exact, fw::kSequenceLength);
   EXPECT_LE(max_diff, kTolerance) << name;
 }
 
@@ -241,6 +242,12 @@ TEST(Firmware, HubDecoderFindsLossAndCorruptionInNodeFrames) {
   }
   const std::vector<std::uint8_t> cut(frames[50].begin(), frames[50].end() - 1);
   EXPECT_EQ(proto::decode(cut).error, proto::DecodeError::kTooShort);
+}
+
+#else
+
+TEST(Firmware, NodeSequence) {
+  GTEST_SKIP() << "BROAD trial not found at configure time: node.elf has no input sequence";
 }
 
 #endif  // MIMU_FIRMWARE_HAVE_SEQUENCE

@@ -57,7 +57,12 @@ void calibrate(Console& out) {
       : "cc");
   const std::uint32_t s1 = board::systick::value();
   const std::uint32_t t1 = board::timer0::ticks();
-  out.put("CAL instr=").dec(2 * kLoops).put(" timer0=").dec(t1 - t0).put(" systick=").dec(board::systick::elapsed(s0, s1));
+  out.put("CAL instr=")
+      .dec(2 * kLoops)
+      .put(" timer0=")
+      .dec(t1 - t0)
+      .put(" systick=")
+      .dec(board::systick::elapsed(s0, s1));
   out.put('\n');
 }
 
@@ -122,7 +127,10 @@ extern "C" int app_main() {
   out.put("SEQ ").dec(mimu::fw::kSequenceLength).put(' ').put(mimu::fw::kSequenceDescription);
   out.put('\n');
   run_all(out, mimu::fw::NodeFilters{});
-  out.put("STACK used=").dec(mimu::fw::stack_high_water()).put(" size=").dec(mimu::fw::stack_size());
+  out.put("STACK used=")
+      .dec(mimu::fw::stack_high_water())
+      .put(" size=")
+      .dec(mimu::fw::stack_size());
   out.put('\n').put("END\n");
   return 0;
 }

@@ -2,6 +2,7 @@
 // enable, .data/.bss set-up, stack painting, static constructors, app_main, and
 // every fault turned into a non-zero emulator exit (semihosting) so that a
 // crash fails the test instead of hanging it.
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <new>
@@ -110,38 +111,47 @@ void __cxa_pure_virtual() {
 }
 void __assert_func(const char* file, int line, const char*, const char* expr) {
   mimu::fw::semihost::Console out;
-  out.put("FAULT assert ").put(expr).put(" at ").put(file).put(':').dec(
-      static_cast<std::uint32_t>(line));
+  out.put("FAULT assert ")
+      .put(expr)
+      .put(" at ")
+      .put(file)
+      .put(':')
+      .dec(static_cast<std::uint32_t>(line));
   out.put('\n');
   mimu::fw::semihost::exit(97);
 }
 
 using Handler = void (*)();
-// Initial stack pointer, reset, then the 14 system exceptions and 32
-// interrupts of the board (none enabled, all reported as faults).
-__attribute__((section(".isr_vector"), used)) const Handler kVectorTable[16 + 32] = {
-    reinterpret_cast<Handler>(&__stack_top),
-    Reset_Handler,
-    Fault_Handler,  // NMI
-    Fault_Handler,  // HardFault
-    Fault_Handler,  // MemManage
-    Fault_Handler,  // BusFault
-    Fault_Handler,  // UsageFault
-    nullptr,
-    nullptr,
-    nullptr,
-    nullptr,
-    Fault_Handler,  // SVCall
-    Fault_Handler,  // DebugMonitor
-    nullptr,
-    Fault_Handler,  // PendSV
-    Fault_Handler,  // SysTick (its interrupt is never enabled)
-    Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler,
-    Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler,
-    Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler,
-    Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler,
-    Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler, Fault_Handler,
-    Fault_Handler, Fault_Handler,
+struct VectorTable {
+  const void* initial_sp;
+  Handler system[15];           // reset and the 14 system exceptions
+  std::array<Handler, 32> irq;  // the board's interrupts: none enabled
+};
+
+constexpr std::array<Handler, 32> all_faults() {
+  std::array<Handler, 32> a{};
+  for (auto& h : a) h = Fault_Handler;
+  return a;
+}
+
+// Every exception but reset is a fault here: nothing is meant to interrupt.
+__attribute__((section(".isr_vector"), used)) const VectorTable kVectorTable = {
+    &__stack_top,
+    {
+        Reset_Handler,
+        Fault_Handler,  // NMI
+        Fault_Handler,  // HardFault
+        Fault_Handler,  // MemManage
+        Fault_Handler,  // BusFault
+        Fault_Handler,  // UsageFault
+        nullptr, nullptr, nullptr, nullptr,
+        Fault_Handler,  // SVCall
+        Fault_Handler,  // DebugMonitor
+        nullptr,
+        Fault_Handler,  // PendSV
+        Fault_Handler,  // SysTick (its interrupt is never enabled)
+    },
+    all_faults(),
 };
 
 }  // extern "C"

@@ -57,7 +57,9 @@ int main(int argc, char** argv) {
       Eigen::Vector3f gyr = rec.gyr[i].cast<float>();
       const Eigen::Vector3f acc = rec.acc[i].cast<float>();
       const float dt =
-          i == 0 ? 0.0f : static_cast<float>(static_cast<double>(rec.time_ns[i] - rec.time_ns[i - 1]) * 1e-9);
+          i == 0
+              ? 0.0f
+              : static_cast<float>(static_cast<double>(rec.time_ns[i] - rec.time_ns[i - 1]) * 1e-9);
       gyr -= bias.update(gyr, acc, dt);
       if (i < start) continue;
       bool has_mag = !rec.mag[i].array().isNaN().all();
@@ -70,11 +72,13 @@ int main(int argc, char** argv) {
     }
     out += "};\n\nconst std::size_t kSequenceLength = " + std::to_string(count) + ";\n";
     std::string src = rec.source;
-    if (const auto slash = src.find_last_of('/'); slash != std::string::npos) src.erase(0, slash + 1);
+    if (const auto slash = src.find_last_of('/'); slash != std::string::npos)
+      src.erase(0, slash + 1);
     char desc[256];
     std::snprintf(desc, sizeof desc, "%s samples %zu..%zu (%zu with a new magnetometer reading)",
                   src.c_str(), start, start + count - 1, mags);
-    out += "const char kSequenceDescription[] = \"" + std::string(desc) + "\";\n\n}  // namespace mimu::fw\n";
+    out += "const char kSequenceDescription[] = \"" + std::string(desc) +
+           "\";\n\n}  // namespace mimu::fw\n";
     std::FILE* f = std::fopen(argv[2], "w");
     if (!f || std::fwrite(out.data(), 1, out.size(), f) != out.size() || std::fclose(f) != 0) {
       std::fprintf(stderr, "%s: cannot write\n", argv[2]);

@@ -102,7 +102,8 @@ constexpr std::size_t pack(const Frame& f, std::span<std::uint8_t, kQuaternionFr
   detail::put_u16(p + 4, f.counter);
   detail::put_u16(p + 6, f.flags);
   detail::put_u32(p + 8, f.timestamp_us);
-  for (int i = 0; i < 4; ++i) detail::put_u32(p + 12 + 4 * i, std::bit_cast<std::uint32_t>(f.quat[i]));
+  for (int i = 0; i < 4; ++i)
+    detail::put_u32(p + 12 + 4 * i, std::bit_cast<std::uint32_t>(f.quat[i]));
   const std::uint16_t crc = crc16_ccitt(out.first(kHeaderSize + kQuaternionPayloadSize));
   p[28] = static_cast<std::uint8_t>(crc >> 8);
   p[29] = static_cast<std::uint8_t>(crc);
