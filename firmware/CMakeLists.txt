@@ -17,6 +17,12 @@ set(CMAKE_EXECUTABLE_SUFFIX .elf)
 # Release flags are set here, not by CMAKE_BUILD_TYPE, so the measured
 # figures do not depend on how the host build was configured.
 add_library(fw_options INTERFACE)
+# The core's flags also on the targets (not only in the toolchain's
+# CMAKE_<LANG>_FLAGS_INIT), so that a CMAKE_CXX_FLAGS given on the command
+# line cannot drop them.
+separate_arguments(_mimu_cpu_flags UNIX_COMMAND "${MIMU_CPU_FLAGS}")
+target_compile_options(fw_options INTERFACE ${_mimu_cpu_flags})
+target_link_options(fw_options INTERFACE ${_mimu_cpu_flags})
 target_compile_options(fw_options INTERFACE
   -O2 -ffunction-sections -fdata-sections -fstack-usage
   $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti -fno-threadsafe-statics>

@@ -213,6 +213,15 @@ TEST(Firmware, InstructionsPerUpdate) {
   }
 }
 
+TEST(Firmware, InputGateProfile) {
+  const auto p = lines_starting(node_run().output, "P gate ");
+  ASSERT_EQ(p.size(), 1u);
+  const auto f = fields(p[0]);
+  std::printf("input gate (with sample building): %.0f instructions/sample\n",
+              static_cast<double>(f.at("ticks")) * 40.0 / static_cast<double>(f.at("n")));
+  EXPECT_GT(f.at("ticks"), 0);
+}
+
 TEST(Firmware, HubDecoderFindsLossAndCorruptionInNodeFrames) {
   const auto frames = node_frames("ekf2");
   ASSERT_GT(frames.size(), 100u);

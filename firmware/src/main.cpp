@@ -12,6 +12,7 @@
 //   CAL instr=<n> timer0=<ticks> systick=<ticks>
 //   SEQ <n> <description>
 //   F <filter> <60 hex digits>                     one per sample
+//   P gate n=<n> ticks=<ticks>                     input gate alone
 //   R <filter> n=<n> update=<ticks> base=<ticks> max=<ticks> pack=<ticks> state=<bytes>
 //   STACK used=<bytes> size=<bytes>
 //   END
@@ -114,6 +115,20 @@ void run_filter(Console& out) {
   out.put(" state=").dec(sizeof(F)).put('\n');
 }
 
+/// Profile of one shared part: the input gate every filter runs first (its
+/// timestamp-to-dt conversion is done in double, in software on this FPU).
+void profile_gate(Console& out) {
+  const std::size_t n = mimu::fw::kSequenceLength;
+  mimu::fusion::InputGate<float> gate;
+  const std::uint32_t t0 = board::timer0::ticks();
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto r = gate.check(mimu::fw::to_imu_sample(mimu::fw::kSequence[i]));
+    keep(r);
+  }
+  const std::uint32_t ticks = board::timer0::ticks() - t0;
+  out.put("P gate n=").dec(n).put(" ticks=").dec(ticks).put('\n');
+}
+
 template <typename... Filters>
 void run_all(Console& out, mimu::fw::FilterList<Filters...>) {
   (run_filter<Filters>(out), ...);
@@ -126,6 +141,7 @@ extern "C" int app_main() {
   calibrate(out);
   out.put("SEQ ").dec(mimu::fw::kSequenceLength).put(' ').put(mimu::fw::kSequenceDescription);
   out.put('\n');
+  profile_gate(out);
   run_all(out, mimu::fw::NodeFilters{});
   out.put("STACK used=")
       .dec(mimu::fw::stack_high_water())
