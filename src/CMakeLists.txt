@@ -4,7 +4,9 @@ file(GLOB_RECURSE MIMU_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/sensor/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/fusion/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cpp)
+     ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/calib/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp)
 
 add_library(mimu STATIC ${MIMU_SOURCES})
 add_library(mimu::mimu ALIAS mimu)

@@ -16,6 +16,7 @@ void add_eval_command(CLI::App& app);
 void add_fuse_command(CLI::App& app);
 void add_tune_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
+void add_simulate_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 

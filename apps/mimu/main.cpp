@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   mimu::cli::add_eval_command(app);
   mimu::cli::add_tune_command(app);
   mimu::cli::add_bench_command(app);
+  mimu::cli::add_simulate_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,185 @@
+#include "mimu/sim/gait.hpp"
+
+#include <cmath>
+#include <numbers>
+
+#include "mimu/sim/random.hpp"
+
+namespace mimu::sim {
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180.0;
+const Vec3 kX(1, 0, 0), kY(0, 1, 0), kZ(0, 0, 1);
+
+// A periodic bump of the phase (von Mises shape), peak 1 at phase c: value
+// and derivative with respect to the phase.
+struct Val {
+  double v = 0, d = 0;
+  Val& operator+=(const Val& o) {
+    v += o.v;
+    d += o.d;
+    return *this;
+  }
+};
+Val bump(double phi, double c, double kappa, double amp) {
+  const double a = 2 * kPi * (phi - c);
+  const double b = std::exp(kappa * (std::cos(a) - 1.0));
+  return {amp * b, amp * b * (-kappa * 2 * kPi * std::sin(a))};
+}
+Val cosine(double phi, double c, double amp, double harmonic = 1) {
+  const double a = 2 * kPi * harmonic * (phi - c);
+  return {amp * std::cos(a), -amp * 2 * kPi * harmonic * std::sin(a)};
+}
+Val constant(double c) {
+  return {c, 0};
+}
+
+// Curves in degrees of the phase (right heel strike at phase 0), after the
+// shape of normative sagittal gait curves (hip, knee, ankle).
+Val hip_flexion(GaitKind k, double phi) {
+  Val v = k == GaitKind::kWalking ? constant(12) : constant(18);
+  v += k == GaitKind::kWalking ? cosine(phi, 0.90, 22) : cosine(phi, 0.88, 32);
+  return v;
+}
+Val knee_flexion(GaitKind k, double phi) {
+  Val v = constant(k == GaitKind::kWalking ? 5 : 10);
+  if (k == GaitKind::kWalking) {
+    v += bump(phi, 0.15, 20, 15);  // loading response
+    v += bump(phi, 0.72, 12, 55);  // swing
+  } else {
+    v += bump(phi, 0.15, 25, 35);
+    v += bump(phi, 0.70, 9, 95);
+  }
+  return v;
+}
+Val ankle_dorsiflexion(GaitKind k, double phi) {
+  Val v;
+  if (k == GaitKind::kWalking) {
+    v += bump(phi, 0.07, 25, -5);
+    v += bump(phi, 0.42, 10, 10);
+    v += bump(phi, 0.63, 30, -18);
+  } else {
+    v += bump(phi, 0.05, 25, -10);
+    v += bump(phi, 0.25, 15, 20);
+    v += bump(phi, 0.45, 20, -25);
+  }
+  return v;
+}
+Val hip_abduction(double phi) {
+  return cosine(phi, 0.2, 3);
+}
+
+// angle(t) = e(t) * curve(phi(t)) in radians, with its time derivative.
+RotState scaled_axis(const Vec3& axis, double sign, const Val& c, double e, double de,
+                     double dphi) {
+  const double a = sign * kDeg * e * c.v;
+  const double da = sign * kDeg * (de * c.v + e * c.d * dphi);
+  return axis_rotation(axis, a, da);
+}
+
+}  // namespace
+
+const std::array<std::string, kSegmentCount>& segment_names() {
+  static const std::array<std::string, kSegmentCount> names = {
+      "pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l"};
+  return names;
+}
+
+GaitModel::GaitModel(const GaitParams& p, std::uint64_t seed) : p_(p) {
+  const bool walk = p.kind == GaitKind::kWalking;
+  if (!(p_.stride_hz > 0)) p_.stride_hz = walk ? 0.95 : 1.4;
+  if (!(p_.speed_m_s > 0)) p_.speed_m_s = walk ? 1.3 : 3.2;
+  if (!(p_.ramp_s > 0)) p_.ramp_s = 1e-3;
+  Rng rng(seed, 201);
+  psi0_ = rng.uniform(-kPi, kPi);
+  sigma_ = rng.uniform() < 0.5 ? -1.0 : 1.0;
+  // Circle through the origin, tangent to the initial heading.
+  centre_ = -p_.path_radius_m * Vec3(sigma_ * std::sin(psi0_), -sigma_ * std::cos(psi0_), 0);
+}
+
+GaitModel::Phase GaitModel::phase(double t) const {
+  Phase ph{};
+  const double u = (t - p_.initial_rest_s) / p_.ramp_s;
+  const Profile pr = min_jerk(u);
+  ph.e = pr.s;
+  ph.de = pr.ds / p_.ramp_s;
+  const double integral = p_.ramp_s * min_jerk_integral(u);  // seconds of full gait
+  ph.phi = p_.stride_hz * integral;
+  ph.dphi = p_.stride_hz * ph.e;
+  ph.s = p_.speed_m_s * integral;
+  ph.psi = psi0_ + sigma_ * ph.s / p_.path_radius_m;
+  ph.dpsi = sigma_ * p_.speed_m_s * ph.e / p_.path_radius_m;
+  return ph;
+}
+
+RotState GaitModel::pelvis(const Phase& ph) const {
+  // Heading plus pelvic rotation (about z), tilt (about the lateral y) and
+  // obliquity (about the forward x), all with the stride.
+  const double amp = p_.kind == GaitKind::kWalking ? 1.0 : 1.5;
+  const Val rot = cosine(ph.phi, 0.0, 5 * amp);
+  const double a = ph.psi + kDeg * ph.e * rot.v;
+  const double da = ph.dpsi + kDeg * (ph.de * rot.v + ph.e * rot.d * ph.dphi);
+  RotState st = axis_rotation(kZ, a, da);
+  st = compose(st, scaled_axis(kY, 1, cosine(ph.phi, 0.1, 2 * amp, 2), ph.e, ph.de, ph.dphi));
+  st = compose(st, scaled_axis(kX, 1, cosine(ph.phi, 0.25, 4 * amp), ph.e, ph.de, ph.dphi));
+  return st;
+}
+
+RotState GaitModel::thigh(const Phase& ph, int side) const {
+  const double phi = ph.phi + 0.5 * side;
+  // Positive rotation about +y swings a hanging limb backwards, so flexion
+  // is negative; abduction moves the right leg to -y, the left to +y.
+  RotState st = scaled_axis(kX, side == 0 ? -1 : 1, hip_abduction(phi), ph.e, ph.de, ph.dphi);
+  return compose(st, scaled_axis(kY, -1, hip_flexion(p_.kind, phi), ph.e, ph.de, ph.dphi));
+}
+
+RotState GaitModel::knee(const Phase& ph, int side) const {
+  const double phi = ph.phi + 0.5 * side;
+  return scaled_axis(kY, 1, knee_flexion(p_.kind, phi), ph.e, ph.de, ph.dphi);
+}
+
+RotState GaitModel::ankle(const Phase& ph, int side) const {
+  const double phi = ph.phi + 0.5 * side;
+  return scaled_axis(kY, -1, ankle_dorsiflexion(p_.kind, phi), ph.e, ph.de, ph.dphi);
+}
+
+RotState GaitModel::segment_rotation(int seg, double t) const {
+  const Phase ph = phase(t);
+  RotState st = pelvis(ph);
+  if (seg == 0) return st;
+  const int side = seg <= 3 ? 0 : 1;
+  const int depth = seg <= 3 ? seg : seg - 3;  // 1 thigh, 2 shank, 3 foot
+  st = compose(st, thigh(ph, side));
+  if (depth >= 2) st = compose(st, knee(ph, side));
+  if (depth >= 3) st = compose(st, ankle(ph, side));
+  return st;
+}
+
+Vec3 GaitModel::segment_origin(int seg, double t) const {
+  const Phase ph = phase(t);
+  const double r = p_.path_radius_m;
+  const Vec3 path = centre_ + r * Vec3(sigma_ * std::sin(ph.psi), -sigma_ * std::cos(ph.psi), 0);
+  const Vec3 left(-std::sin(ph.psi), std::cos(ph.psi), 0);
+  const bool walk = p_.kind == GaitKind::kWalking;
+  // Two vertical oscillations per stride; lateral sway once per stride.
+  const double bounce = (walk ? 0.02 : 0.05) * std::cos(4 * kPi * (ph.phi - 0.3));
+  const double sway = (walk ? 0.025 : 0.015) * std::sin(2 * kPi * ph.phi);
+  const double height = p_.thigh_m + p_.shank_m + p_.ankle_height_m;
+  Vec3 p = path + Vec3(0, 0, height) + ph.e * (bounce * Vec3(0, 0, 1) + sway * left);
+  if (seg == 0) return p;
+  const int side = seg <= 3 ? 0 : 1;
+  const int depth = seg <= 3 ? seg : seg - 3;
+  RotState st = pelvis(ph);
+  p += math::rotate<double>(
+      st.q, Vec3(0, side == 0 ? -p_.pelvis_half_width_m : p_.pelvis_half_width_m, 0));
+  if (depth == 1) return p;
+  st = compose(st, thigh(ph, side));
+  p += math::rotate<double>(st.q, Vec3(0, 0, -p_.thigh_m));
+  if (depth == 2) return p;
+  st = compose(st, knee(ph, side));
+  p += math::rotate<double>(st.q, Vec3(0, 0, -p_.shank_m));
+  return p;
+}
+
+}  // namespace mimu::sim
