@@ -10,6 +10,7 @@
 #include <benchmark/benchmark.h>
 
 #include "../../bench/bench_registry.hpp"
+#include "../../bench/sim_bench_registry.hpp"
 #endif
 
 namespace mimu::cli {
@@ -33,9 +34,28 @@ struct BenchArgs {
   int repetitions = 7;
   double min_time = 0.2;
   std::string filter_regex = ".*";
+  bool sim = false;
 };
 
+// The simulator's session benchmark: seconds per session, not per update.
+void run_sim_bench(const BenchArgs& a) {
+  bench::register_sim_benchmarks();
+  std::vector<std::string> argv_s = {
+      "mimu-bench", fmt::format("--benchmark_repetitions={}", a.repetitions),
+      "--benchmark_report_aggregates_only=true", "--benchmark_filter=sim/"};
+  std::vector<char*> argv;
+  for (auto& s : argv_s) argv.push_back(s.data());
+  int argc = static_cast<int>(argv.size());
+  benchmark::Initialize(&argc, argv.data());
+  MedianCollector rep;
+  fmt::print(stderr, "running simulator benchmarks ({} repetitions each)...\n", a.repetitions);
+  benchmark::RunSpecifiedBenchmarks(&rep);
+  for (const auto& [name, t] : rep.ns)
+    fmt::print("{:<28} {:>10.2f} s per session (median)\n", name, t);
+}
+
 void run_bench(const BenchArgs& a) {
+  if (a.sim) return run_sim_bench(a);
   bench::register_filter_benchmarks();
   std::vector<std::string> argv_s = {
       "mimu-bench", fmt::format("--benchmark_repetitions={}", a.repetitions),
@@ -71,6 +91,8 @@ void add_bench_command(CLI::App& app) {
   cmd->add_option("--min-time", args->min_time, "Seconds per repetition")->capture_default_str();
   cmd->add_option("--filter", args->filter_regex, "Regex over benchmark names")
       ->capture_default_str();
+  cmd->add_flag("--sim", args->sim,
+                "Benchmark the simulator instead (7 nodes x 1 kHz x 60 s walking, s per session)");
   cmd->callback([args] { run_bench(*args); });
 #else
   (void)app;

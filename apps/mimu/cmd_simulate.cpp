@@ -2,9 +2,13 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
+#include <exception>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
+#include <thread>
 
 #include "commands.hpp"
 #include "mimu/io/file_format.hpp"
@@ -75,24 +79,52 @@ void run_simulate(const SimulateArgs& a) {
   const sim::SimOptions opt = sim::sim_options(c);
   const bool tty = !a.quiet && isatty(STDERR_FILENO) != 0;
   const auto start = std::chrono::steady_clock::now();
-  for (std::size_t i = 0; i < sc.nodes.size(); ++i) {
-    sim::Progress progress;
-    if (tty) {
-      progress = [&](double f) {
-        fmt::print(stderr, "\rsimulating {} node {}/{} ({}): {:3.0f} %\x1b[K", sc.name, i + 1,
-                   sc.nodes.size(), sc.nodes[i].name, 100 * f);
-      };
+  // Nodes are independent (each has its own random streams), so they run on
+  // separate threads; the files are the same whatever the thread count.
+  const std::size_t count = sc.nodes.size();
+  std::vector<double> done(count, 0.0);
+  std::vector<std::string> lines(count);
+  std::vector<std::exception_ptr> errors(count);
+  std::mutex mu;
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t i = next++; i < count; i = next++) {
+      try {
+        sim::Progress progress;
+        if (tty) {
+          progress = [&, i](double f) {
+            const std::lock_guard<std::mutex> lock(mu);
+            done[i] = f;
+            double total = 0;
+            for (double d : done) total += d;
+            fmt::print(stderr, "\rsimulating {} ({} node(s)): {:3.0f} %\x1b[K", sc.name, count,
+                       100 * total / static_cast<double>(count));
+          };
+        }
+        const sim::NodeOutput out = sim::simulate_node(sc, i, opt, progress);
+        const std::string path = node_path(a.output, out.name, count);
+        io::write_simulated_hdf5(path, out);
+        const std::string cal = calibration_path(path);
+        std::ofstream f(cal, std::ios::binary);
+        f << io::calibration_json(out.calibration);
+        if (!f) throw std::runtime_error(fmt::format("{}: cannot write the calibration file", cal));
+        lines[i] = fmt::format("{} ({} samples, calibration {})", path, out.time_ns.size(), cal);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
     }
-    const sim::NodeOutput out = sim::simulate_node(sc, i, opt, progress);
-    const std::string path = node_path(a.output, out.name, sc.nodes.size());
-    io::write_simulated_hdf5(path, out);
-    const std::string cal = calibration_path(path);
-    std::ofstream f(cal, std::ios::binary);
-    f << io::calibration_json(out.calibration);
-    if (!f) throw std::runtime_error(fmt::format("{}: cannot write the calibration file", cal));
-    if (tty) fmt::print(stderr, "\r\x1b[K");
-    if (!a.quiet) fmt::print("{} ({} samples, calibration {})\n", path, out.time_ns.size(), cal);
-  }
+  };
+  const std::size_t threads =
+      std::max<std::size_t>(1, std::min<std::size_t>(count, std::thread::hardware_concurrency()));
+  std::vector<std::thread> pool;
+  for (std::size_t t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  if (tty) fmt::print(stderr, "\r\x1b[K");
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  if (!a.quiet)
+    for (const auto& l : lines) fmt::print("{}\n", l);
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!a.quiet)

@@ -37,12 +37,12 @@ void Environment::add_building_sources(const Vec3& centre, double extent_m, doub
     const double a = rng.uniform(0, 2 * std::numbers::pi);
     const double r = extent_m * std::sqrt(rng.uniform());
     const Vec3 pos = centre + Vec3(r * std::cos(a), r * std::sin(a), 0) +
-                     Vec3(0, 0, -centre.z() - rng.uniform(0.3, 1.0));
+                     Vec3(0, 0, -centre.z() - rng.uniform(0.5, 1.5));
     Vec3 dir(rng.normal(), rng.normal(), rng.normal());
     dir.normalize();
-    // Moment such that the transverse field at the workspace height is about
-    // variation_ut: |B| ~ 0.1 m / d^3.
-    const double d = (centre - pos).norm();
+    // Moment such that the field straight above the source, at the
+    // workspace height, is about variation_ut: |B| ~ 0.1 m / d^3.
+    const double d = centre.z() - pos.z();
     source_pos_m.push_back(pos);
     source_moment_am2.push_back(dir * (variation_ut * d * d * d / 0.1));
   }

@@ -156,7 +156,7 @@ RotState GaitModel::segment_rotation(int seg, double t) const {
   return st;
 }
 
-Vec3 GaitModel::segment_origin(int seg, double t) const {
+Vec3 GaitModel::segment_pose(int seg, double t, RotState* rot) const {
   const Phase ph = phase(t);
   const double r = p_.path_radius_m;
   const Vec3 path = centre_ + r * Vec3(sigma_ * std::sin(ph.psi), -sigma_ * std::cos(ph.psi), 0);
@@ -167,18 +167,25 @@ Vec3 GaitModel::segment_origin(int seg, double t) const {
   const double sway = (walk ? 0.025 : 0.015) * std::sin(2 * kPi * ph.phi);
   const double height = p_.thigh_m + p_.shank_m + p_.ankle_height_m;
   Vec3 p = path + Vec3(0, 0, height) + ph.e * (bounce * Vec3(0, 0, 1) + sway * left);
-  if (seg == 0) return p;
+  RotState st = pelvis(ph);
+  if (seg == 0) {
+    if (rot) *rot = st;
+    return p;
+  }
   const int side = seg <= 3 ? 0 : 1;
   const int depth = seg <= 3 ? seg : seg - 3;
-  RotState st = pelvis(ph);
   p += math::rotate<double>(
       st.q, Vec3(0, side == 0 ? -p_.pelvis_half_width_m : p_.pelvis_half_width_m, 0));
-  if (depth == 1) return p;
   st = compose(st, thigh(ph, side));
-  p += math::rotate<double>(st.q, Vec3(0, 0, -p_.thigh_m));
-  if (depth == 2) return p;
-  st = compose(st, knee(ph, side));
-  p += math::rotate<double>(st.q, Vec3(0, 0, -p_.shank_m));
+  if (depth >= 2) {
+    p += math::rotate<double>(st.q, Vec3(0, 0, -p_.thigh_m));
+    st = compose(st, knee(ph, side));
+  }
+  if (depth >= 3) {
+    p += math::rotate<double>(st.q, Vec3(0, 0, -p_.shank_m));
+    st = compose(st, ankle(ph, side));
+  }
+  if (rot) *rot = st;
   return p;
 }
 

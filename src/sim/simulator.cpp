@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <array>
 #include <cmath>
 #include <stdexcept>
 
@@ -21,8 +22,10 @@ SensorState sensor_rotation(const NodeMount& n, double t) {
 }
 
 Vec3 sensor_position(const NodeMount& n, double t) {
-  const RotState body = n.body->rotation(t);
-  return n.body->position(t) + math::rotate<double>(body.q, n.lever);
+  RotState body;
+  Vec3 p;
+  n.body->pose(t, body, p);
+  return p + math::rotate<double>(body.q, n.lever);
 }
 
 // Second derivative by the 5-point central difference: O(h^4) truncation; at
@@ -100,6 +103,13 @@ NodeOutput simulate_node(const Scenario& sc, std::size_t index, const SimOptions
   const double h = dt / substeps;
   const double nan = std::numeric_limits<double>::quiet_NaN();
   Quat q = sensor_rotation(node, 0.0).q;
+  // Rates on the internal grid t_j = j h around the current substep j:
+  // win = {w(j-1), w(j), w(j+1), w(j+2)}. Motions are at rest before t = 0.
+  auto omega_at = [&](std::int64_t j) {
+    return sensor_rotation(node, static_cast<double>(j) * h).w;
+  };
+  std::int64_t grid = 0;
+  std::array<Vec3, 4> win = {omega_at(-1), omega_at(0), omega_at(1), omega_at(2)};
   std::int64_t mag_count = -1;
   const std::size_t report_every = std::max<std::size_t>(1, n / 100);
 
@@ -108,19 +118,21 @@ NodeOutput simulate_node(const Scenario& sc, std::size_t index, const SimOptions
     if (k > 0) {
       // RK4 over the substeps from the previous sample: the truth
       // orientation comes from integrating the truth rate, so the two agree
-      // by construction (to the integrator's error, checked below).
-      const double t0 = static_cast<double>(k - 1) * dt;
-      Vec3 w_a = sensor_rotation(node, t0).w;
+      // by construction (to the integrator's error, checked below). The
+      // midpoint rates come from the cubic through the four nearest grid
+      // rates (4th order, like RK4 itself), so each substep costs one rate
+      // evaluation instead of two.
       for (int s = 0; s < substeps; ++s) {
-        const double ts = t0 + s * h;
-        const Vec3 w_m = sensor_rotation(node, ts + 0.5 * h).w;
-        const Vec3 w_b = sensor_rotation(node, ts + h).w;
+        const Vec3& w_a = win[1];
+        const Vec3& w_b = win[2];
+        const Vec3 w_m = (9.0 * (win[1] + win[2]) - win[0] - win[3]) / 16.0;
         const Quat k1 = qdot(q, w_a);
         const Quat k2 = qdot(q + 0.5 * h * k1, w_m);
         const Quat k3 = qdot(q + 0.5 * h * k2, w_m);
         const Quat k4 = qdot(q + h * k3, w_b);
         q = math::quat_normalized<double>(q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4));
-        w_a = w_b;
+        ++grid;
+        win = {win[1], win[2], win[3], omega_at(grid + 2)};
       }
     }
     const SensorState st = sensor_rotation(node, t);

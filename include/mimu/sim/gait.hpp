@@ -44,7 +44,9 @@ class GaitModel {
   RotState segment_rotation(int seg, double t) const;
   /// Origin of the segment (pelvis: mid-hip; thigh: hip joint; shank: knee;
   /// foot: ankle), ENU, m.
-  Vec3 segment_origin(int seg, double t) const;
+  Vec3 segment_origin(int seg, double t) const { return segment_pose(seg, t, nullptr); }
+  /// The origin, and the rotation into *rot when it is not null (one pass).
+  Vec3 segment_pose(int seg, double t, RotState* rot) const;
   bool walking(double t) const { return t > p_.initial_rest_s; }
   const GaitParams& params() const { return p_; }
 
@@ -74,6 +76,9 @@ class SegmentMotion : public BodyMotion {
       : model_(std::move(model)), seg_(seg) {}
   RotState rotation(double t) const override { return model_->segment_rotation(seg_, t); }
   Vec3 position(double t) const override { return model_->segment_origin(seg_, t); }
+  void pose(double t, RotState& rot, Vec3& pos) const override {
+    pos = model_->segment_pose(seg_, t, &rot);
+  }
 
  private:
   std::shared_ptr<const GaitModel> model_;

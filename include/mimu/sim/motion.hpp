@@ -18,6 +18,12 @@ class BodyMotion {
   virtual ~BodyMotion() = default;
   virtual RotState rotation(double t) const = 0;
   virtual Vec3 position(double t) const = 0;  // m, ENU, of the body's origin
+  /// Both at once; bodies whose position needs the rotation anyway (a
+  /// segment chain) override it to walk the chain once.
+  virtual void pose(double t, RotState& rot, Vec3& pos) const {
+    rot = rotation(t);
+    pos = position(t);
+  }
 };
 
 /// One sensor node: the body it is strapped to, how its sensor frame sits on
