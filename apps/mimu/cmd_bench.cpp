@@ -40,18 +40,28 @@ struct BenchArgs {
 // The simulator's session benchmark: seconds per session, not per update.
 void run_sim_bench(const BenchArgs& a) {
   bench::register_sim_benchmarks();
-  std::vector<std::string> argv_s = {
-      "mimu-bench", fmt::format("--benchmark_repetitions={}", a.repetitions),
-      "--benchmark_report_aggregates_only=true", "--benchmark_filter=sim/"};
+  std::vector<std::string> argv_s = {"mimu-bench",
+                                     fmt::format("--benchmark_repetitions={}", a.repetitions),
+                                     "--benchmark_filter=sim/"};
   std::vector<char*> argv;
   for (auto& s : argv_s) argv.push_back(s.data());
   int argc = static_cast<int>(argv.size());
   benchmark::Initialize(&argc, argv.data());
-  MedianCollector rep;
+  // One repetition reports no aggregate: then keep the run itself.
+  struct Collector : benchmark::BenchmarkReporter {
+    bool ReportContext(const Context&) override { return true; }
+    void ReportRuns(const std::vector<Run>& runs) override {
+      for (const auto& r : runs)
+        if (r.run_type == Run::RT_Iteration || r.aggregate_name == "median")
+          s[r.run_name.function_name] = r.GetAdjustedRealTime();
+    }
+    std::map<std::string, double> s;
+  } rep;
   fmt::print(stderr, "running simulator benchmarks ({} repetitions each)...\n", a.repetitions);
   benchmark::RunSpecifiedBenchmarks(&rep);
-  for (const auto& [name, t] : rep.ns)
-    fmt::print("{:<28} {:>10.2f} s per session (median)\n", name, t);
+  for (const auto& [name, t] : rep.s)
+    fmt::print("{:<28} {:>10.2f} s per session ({}; one thread, no file written)\n", name, t,
+               a.repetitions > 1 ? "median" : "one run");
 }
 
 void run_bench(const BenchArgs& a) {
