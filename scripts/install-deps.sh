@@ -8,5 +8,6 @@ apt-get install -y -qq --no-install-recommends \
   libeigen3-dev libhdf5-dev libcli11-dev nlohmann-json3-dev libfmt-dev \
   libgtest-dev libgmock-dev libbenchmark-dev \
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm \
+  gnuplot-nox \
   >/dev/null
 echo "mimu: build dependencies installed"

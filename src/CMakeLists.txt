@@ -5,6 +5,7 @@ file(GLOB_RECURSE MIMU_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/fusion/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/plot/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/calib/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp)
 

@@ -1,0 +1,50 @@
+// Line plots as PNG or SVG, drawn by gnuplot (Debian's gnuplot-nox): the
+// figures of `mimu experiment`, `mimu allan` and `mimu eval --plot`.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace mimu::plot {
+
+/// Raised when a figure cannot be drawn: gnuplot missing or failing, a bad
+/// output path, or series of unequal length. what() names the output file.
+class PlotError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct Series {
+  std::string label;
+  std::vector<double> x, y;     // same length; NaN y values leave a gap
+  std::string style = "lines";  // gnuplot style: lines, points, linespoints, steps, boxes
+  int line_width = 2;
+  std::string color;  // empty: gnuplot's palette; else e.g. "#1f77b4"
+  bool dashed = false;
+};
+
+/// One panel: axes, labels and its series.
+struct Panel {
+  std::string title, xlabel, ylabel;
+  bool log_x = false, log_y = false;
+  std::vector<Series> series;
+  // Fixed axis ranges; equal bounds (the default) mean automatic.
+  double x_min = 0, x_max = 0, y_min = 0, y_max = 0;
+};
+
+/// A figure of panels stacked vertically (one column), sharing nothing.
+struct Figure {
+  std::string title;
+  std::vector<Panel> panels;
+  int width = 1100;        // pixels
+  int panel_height = 380;  // pixels per panel
+};
+
+/// Writes `fig` to `path`: .png (cairo) or .svg, by extension.
+void write_figure(const Figure& fig, const std::string& path);
+
+/// Whether gnuplot can be run here (the figures need it; the numbers do not).
+bool plotting_available();
+
+}  // namespace mimu::plot
