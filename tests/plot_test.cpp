@@ -20,7 +20,8 @@ plot::Figure two_panels() {
   a.title = "sine";
   a.xlabel = "t (s)";
   a.ylabel = "it's a value";  // a quote in a label must not break the script
-  plot::Series s{"sin", {}, {}};
+  plot::Series s;
+  s.label = "sin";
   for (int i = 0; i < 200; ++i) {
     s.x.push_back(i * 0.05);
     s.y.push_back(i == 100 ? NAN : std::sin(i * 0.05));
@@ -29,7 +30,12 @@ plot::Figure two_panels() {
   plot::Panel b;
   b.title = "log-log";
   b.log_x = b.log_y = true;
-  b.series.push_back({"1/sqrt(tau)", {0.1, 1, 10, 100}, {3.16, 1, 0.316, 0.1}, "linespoints"});
+  plot::Series r;
+  r.label = "1/sqrt(tau)";
+  r.x = {0.1, 1, 10, 100};
+  r.y = {3.16, 1, 0.316, 0.1};
+  r.style = "linespoints";
+  b.series.push_back(r);
   fig.panels = {a, b};
   return fig;
 }
