@@ -7,7 +7,8 @@ file(GLOB_RECURSE MIMU_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/plot/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/calib/*.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp)
+     ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/exp/*.cpp)
 
 add_library(mimu STATIC ${MIMU_SOURCES})
 add_library(mimu::mimu ALIAS mimu)

@@ -16,6 +16,8 @@ int main(int argc, char** argv) {
   mimu::cli::add_bench_command(app);
   mimu::cli::add_ablation_command(app);
   mimu::cli::add_simulate_command(app);
+  mimu::cli::add_experiment_command(app);
+  mimu::cli::add_align_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
