@@ -54,6 +54,21 @@ std::vector<double> component(const std::vector<Vector3d>& v, int i) {
   return y;
 }
 
+/// The part of an error that follows the accelerations: the error minus its
+/// centred moving average over `window` samples (what Figure 13 shows as
+/// EKF#1's jitter; a slow offset, e.g. convergence after a rejected phase,
+/// is left out).
+std::vector<double> high_pass(const std::vector<double>& v, std::size_t window) {
+  const std::size_t n = v.size(), half = window / 2;
+  std::vector<double> prefix(n + 1, 0.0), out(n);
+  for (std::size_t k = 0; k < n; ++k) prefix[k + 1] = prefix[k] + v[k];
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t a = k >= half ? k - half : 0, b = std::min(n, k + half + 1);
+    out[k] = v[k] - (prefix[b] - prefix[a]) / static_cast<double>(b - a);
+  }
+  return out;
+}
+
 std::vector<double> masked(const std::vector<double>& v, const std::vector<bool>& m) {
   std::vector<double> out;
   for (std::size_t k = 0; k < v.size(); ++k)
@@ -139,19 +154,22 @@ ExperimentResult run_acceleration(const ExperimentOptions& opt) {
   nlohmann::ordered_json per;
   for (std::size_t f = 0; f < kFilters.size(); ++f) {
     const auto pitch = component(cmp.err[f], 1), roll = component(cmp.err[f], 2);
-    per[kFilters[f]] = {{"pitch_rms_acc_phases_deg", rms(masked(pitch, acc_phase))},
-                        {"roll_rms_acc_phases_deg", rms(masked(roll, acc_phase))},
-                        {"pitch_p95_acc_phases_deg", percentile(masked(
-                                                                    [&] {
-                                                                      auto a = pitch;
-                                                                      for (auto& x : a)
-                                                                        x = std::abs(x);
-                                                                      return a;
-                                                                    }(),
-                                                                    acc_phase),
-                                                                0.95)},
-                        {"pitch_rms_all_deg", rms(masked(pitch, moving))},
-                        {"roll_rms_all_deg", rms(masked(roll, moving))}};
+    const auto window = static_cast<std::size_t>(c.rate_hz);  // 1 s
+    per[kFilters[f]] = {
+        {"pitch_following_rms_acc_phases_deg", rms(masked(high_pass(pitch, window), acc_phase))},
+        {"roll_following_rms_acc_phases_deg", rms(masked(high_pass(roll, window), acc_phase))},
+        {"pitch_rms_acc_phases_deg", rms(masked(pitch, acc_phase))},
+        {"roll_rms_acc_phases_deg", rms(masked(roll, acc_phase))},
+        {"pitch_p95_acc_phases_deg", percentile(masked(
+                                                    [&] {
+                                                      auto a = pitch;
+                                                      for (auto& x : a) x = std::abs(x);
+                                                      return a;
+                                                    }(),
+                                                    acc_phase),
+                                                0.95)},
+        {"pitch_rms_all_deg", rms(masked(pitch, moving))},
+        {"roll_rms_all_deg", rms(masked(roll, moving))}};
   }
   std::size_t acc_samples = 0;
   double peak_lin = 0;
@@ -167,9 +185,11 @@ ExperimentResult run_acceleration(const ExperimentOptions& opt) {
   fj["acceleration_phase_samples"] = acc_samples;
   fj["peak_linear_acceleration_m_s2"] = peak_lin;
   fj["filters"] = per;
-  const double e1 = per["ekf1"]["pitch_rms_acc_phases_deg"].get<double>();
-  const double e2 = per["ekf2"]["pitch_rms_acc_phases_deg"].get<double>();
-  fj["ekf2_over_ekf1_pitch"] = e2 / e1;
+  const double e1 = per["ekf1"]["pitch_following_rms_acc_phases_deg"].get<double>();
+  const double e2 = per["ekf2"]["pitch_following_rms_acc_phases_deg"].get<double>();
+  fj["ekf2_over_ekf1_pitch_following"] = e2 / e1;
+  fj["ekf2_over_ekf1_pitch_rms"] = per["ekf2"]["pitch_rms_acc_phases_deg"].get<double>() /
+                                   per["ekf1"]["pitch_rms_acc_phases_deg"].get<double>();
 
   const std::size_t stride = std::max<std::size_t>(1, n / 20000);
   plot::Figure f13;
@@ -201,10 +221,15 @@ gestures between rest positions, 40 % of them sudden (peak linear
 acceleration {:.1f} m/s^2 in this session), and tremor-like vibration of 4-12 Hz
 on every rest. EKF#1, EKF#2 and the robust filter ran with the node's
 calibration and their default settings. Acceleration phases: true linear
-acceleration above 0.5 m/s^2 ({} samples).
+acceleration above 0.5 m/s^2 ({} samples). "Following" is the part of the
+error that follows the accelerations: the error minus its 1 s centred moving
+average (what Figure 13 shows: EKF#1's pitch moves with every acceleration,
+EKF#2's stays smooth); "rms" is the whole error, slow offsets included
+(EKF#2 pays for rejecting the accelerometer with a slower return after long
+sudden moves, so its whole-error advantage varies from session to session).
 
 {}
-EKF#2 / EKF#1 pitch rms during acceleration phases: {:.2f}.
+EKF#2 / EKF#1 during acceleration phases, pitch following: {:.2f}; pitch rms: {:.2f}.
 
 - `{}`: the specific-force norm (in g: spikes are the sudden moves, the fuzz
   the tremor), the pitch of the truth and the three filters, and their pitch
@@ -214,12 +239,14 @@ EKF#2 / EKF#1 pitch rms during acceleration phases: {:.2f}.
 - `figures.json`: the table's numbers.
 )",
       c.duration_s, c.seed, c.rate_hz, c.sensor.name, peak_lin, acc_samples,
-      filter_table(per, {{"pitch_rms_acc_phases_deg", "pitch rms, acc. phases (deg)"},
+      filter_table(per, {{"pitch_following_rms_acc_phases_deg", "pitch following, acc. (deg)"},
+                         {"roll_following_rms_acc_phases_deg", "roll following, acc. (deg)"},
+                         {"pitch_rms_acc_phases_deg", "pitch rms, acc. phases (deg)"},
                          {"roll_rms_acc_phases_deg", "roll rms, acc. phases (deg)"},
                          {"pitch_p95_acc_phases_deg", "pitch 95 %, acc. phases (deg)"},
                          {"pitch_rms_all_deg", "pitch rms, all (deg)"},
                          {"roll_rms_all_deg", "roll rms, all (deg)"}}),
-      e2 / e1, fig13, figz));
+      e2 / e1, fj["ekf2_over_ekf1_pitch_rms"].get<double>(), fig13, figz));
   return result;
 }
 
