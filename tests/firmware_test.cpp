@@ -196,7 +196,7 @@ TEST(Firmware, NodeMatchesHostFloatBuild) {
 
 TEST(Firmware, InstructionsPerUpdate) {
   // Budgets of issue 9 (a few per cent of a 64 MHz node at 1 kHz).
-  const std::map<std::string, double> budget = {{"ekf2", 6000.0}};
+  const std::map<std::string, double> budget = {{"ekf2", 6000.0}, {"robust", 3000.0}};
   const auto results = lines_starting(node_run().output, "R ");
   ASSERT_FALSE(results.empty()) << node_run().output.substr(0, 2000);
   for (const auto& line : results) {

@@ -8,12 +8,13 @@
 #pragma once
 
 #include "mimu/fusion/paper_ekf.hpp"
+#include "mimu/fusion/robust.hpp"
 
 namespace mimu::fw {
 
 template <typename... Filters>
 struct FilterList {};
 
-using NodeFilters = FilterList<fusion::Ekf2<float>>;
+using NodeFilters = FilterList<fusion::Ekf2<float>, fusion::RobustFilter<float>>;
 
 }  // namespace mimu::fw

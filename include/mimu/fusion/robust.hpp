@@ -149,6 +149,7 @@ class RobustFilter final : public OrientationFilter<T> {
 
   explicit RobustFilter(RobustParams p = {})
       : p_(p),
+        c_(constants(p)),
         // Two cascaded first-order stages of tau/2 each: the same mean delay
         // as one stage of tau, with a steeper roll-off above 1/tau.
         a_acc_(p.tau_acc / 2),
@@ -176,8 +177,7 @@ class RobustFilter final : public OrientationFilter<T> {
     gyr_rest_lp_ = acc_rest_lp_ = Vec3::Zero();
     corr_lp_ = Vec3::Zero();
     r_lp_ = Mat3::Identity();
-    const T s0 = deg(p_.bias_sigma_init_dps);
-    bias_p_ = Mat3::Identity() * (s0 * s0);
+    bias_p_ = Mat3::Identity() * c_.sigma0_sq;
     heading_set_ = false;
     fast_left_ = 0;
     since_mag_ = 0;
@@ -188,7 +188,7 @@ class RobustFilter final : public OrientationFilter<T> {
     cand_norm_ = cand_dip_ = 0;
     cand_valid_ = false;
     s_ = RobustState<T>{};
-    s_.bias_sigma.setConstant(s0);
+    s_.bias_sigma.setConstant(std::sqrt(c_.sigma0_sq));
     set_heading(T(0));
     q_out_ = math::identity_quat<T>();
   }
@@ -252,9 +252,10 @@ class RobustFilter final : public OrientationFilter<T> {
   }
 
  private:
-  static T deg(double d) { return T(d * M_PI / 180.0); }
+  static constexpr double kPi = 3.14159265358979323846;
+  static T deg(double d) { return T(d * kPi / 180.0); }  // construction only: double maths
   static T wrap(T a) {
-    const T pi = T(M_PI);
+    const T pi = T(kPi);
     while (a > pi) a -= T(2) * pi;
     while (a <= -pi) a += T(2) * pi;
     return a;
@@ -307,15 +308,14 @@ class RobustFilter final : public OrientationFilter<T> {
     const T a = a_rest_(dt);
     gyr_rest_lp_ += a * (in.gyr - gyr_rest_lp_);
     acc_rest_lp_ += a * (in.acc - acc_rest_lp_);
-    const T tg = deg(p_.rest_gyr_threshold_dps);
-    const T ta = T(p_.rest_acc_threshold);
+    const T tg2 = c_.rest_gyr_sq, ta2 = c_.rest_acc_sq;
     // Deviation from the low-pass alone would take a slow, smooth turn for
     // rest: the mean rate (bias removed) must be small as well.
-    const bool still = (in.gyr - gyr_rest_lp_).squaredNorm() < tg * tg &&
-                       (gyr_rest_lp_ - s_.bias).squaredNorm() < tg * tg &&
-                       (in.acc - acc_rest_lp_).squaredNorm() < ta * ta;
+    const bool still = (in.gyr - gyr_rest_lp_).squaredNorm() < tg2 &&
+                       (gyr_rest_lp_ - s_.bias).squaredNorm() < tg2 &&
+                       (in.acc - acc_rest_lp_).squaredNorm() < ta2;
     s_.rest_duration = still ? s_.rest_duration + dt : T(0);
-    s_.rest = s_.rest_duration >= T(p_.rest_min_duration_s);
+    s_.rest = s_.rest_duration >= c_.rest_min;
   }
 
   /// Turns q_inclination about a horizontal axis so that the low-passed
@@ -323,7 +323,7 @@ class RobustFilter final : public OrientationFilter<T> {
   /// earth-frame rotation vector.
   Vec3 correct_inclination(const Vec3& acc, T dt) {
     s_.inclination_correction = 0;
-    if (p_.acc_reject > 0 && std::abs(acc.norm() - T(9.81)) > T(p_.acc_reject)) return Vec3::Zero();
+    if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(9.81)) > c_.acc_reject) return Vec3::Zero();
     const Vec3 a_g = math::rotate(q_gyro_, acc);
     const T a = a_acc_(dt);
     acc_lp1_ += a * (a_g - acc_lp1_);
@@ -378,7 +378,7 @@ class RobustFilter final : public OrientationFilter<T> {
     if (!s_.mag_ref_valid) learn_reference();
 
     std::uint32_t reasons = 0;
-    const bool learning = !seeded_reference_ && since_start_ < T(p_.mag_ref_learn_s);
+    const bool learning = !seeded_reference_ && since_start_ < c_.learn_s;
     if (learning) {
       // The dip is only as good as the inclination, which is still settling
       // right after the start: learn the reference quickly, reject nothing.
@@ -386,12 +386,11 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
       s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
     } else if (p_.mag_rejection) {
-      if (std::abs(s_.mag_norm - s_.mag_ref_norm) > T(p_.mag_norm_threshold) * s_.mag_ref_norm)
+      if (std::abs(s_.mag_norm - s_.mag_ref_norm) > c_.norm_th * s_.mag_ref_norm)
         reasons |= kFlagMagDisturbedNorm;
-      if (std::abs(s_.mag_dip - s_.mag_ref_dip) > deg(p_.mag_dip_threshold_deg))
-        reasons |= kFlagMagDisturbedDip;
-      if (heading_set_ && p_.mag_innovation_threshold_deg > 0 &&
-          std::abs(wrap(azimuth - s_.heading_offset)) > deg(p_.mag_innovation_threshold_deg))
+      if (std::abs(s_.mag_dip - s_.mag_ref_dip) > c_.dip_th) reasons |= kFlagMagDisturbedDip;
+      if (heading_set_ && c_.innov_th > T(0) &&
+          std::abs(wrap(azimuth - s_.heading_offset)) > c_.innov_th)
         reasons |= kFlagMagDisturbedInnovation;
     }
     s_.mag_reject_reasons = reasons;
@@ -402,16 +401,16 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.mag_disturbed_duration += dt_mag;
       s_.mag_undisturbed_duration = 0;
       track_candidate(dt_mag);
-      if (s_.mag_disturbed_duration >= T(p_.mag_max_rejection_s) && cand_valid_ &&
-          std::abs(s_.mag_norm - cand_norm_) < T(p_.mag_norm_threshold) * cand_norm_ &&
-          std::abs(s_.mag_dip - cand_dip_) < deg(p_.mag_dip_threshold_deg)) {
+      if (s_.mag_disturbed_duration >= c_.max_rejection && cand_valid_ &&
+          std::abs(s_.mag_norm - cand_norm_) < c_.norm_th * cand_norm_ &&
+          std::abs(s_.mag_dip - cand_dip_) < c_.dip_th) {
         // The field has changed for good (a new room, a magnet that stays):
         // take it as the reference and converge quickly.
         s_.mag_ref_norm = cand_norm_;
         s_.mag_ref_dip = cand_dip_;
         s_.mag_disturbed = false;
         s_.mag_disturbed_duration = 0;
-        fast_left_ = T(p_.mag_fast_duration_s);
+        fast_left_ = c_.fast_duration;
       } else {
         flags_ |= kFlagMagRejected | reasons;
         return false;
@@ -420,13 +419,12 @@ class RobustFilter final : public OrientationFilter<T> {
       cand_valid_ = false;
       if (s_.mag_disturbed) {
         s_.mag_undisturbed_duration += dt_mag;
-        if (s_.mag_undisturbed_duration < T(p_.mag_min_undisturbed_s)) {
+        if (s_.mag_undisturbed_duration < c_.min_undisturbed) {
           flags_ |= kFlagMagRejected;
           return false;
         }
         s_.mag_disturbed = false;
-        if (s_.mag_disturbed_duration > T(p_.mag_fast_duration_s))
-          fast_left_ = T(p_.mag_fast_duration_s);
+        if (s_.mag_disturbed_duration > c_.fast_duration) fast_left_ = c_.fast_duration;
         s_.mag_disturbed_duration = 0;
       }
       // The reference follows the accepted field slowly (indoor fields vary
@@ -463,7 +461,7 @@ class RobustFilter final : public OrientationFilter<T> {
   /// Kalman update of the gyro bias. correction: this step's earth-frame
   /// correction (rad); its z part is meaningful only if heading_corrected.
   void update_bias(T dt, const Vec3& correction, bool heading_corrected) {
-    const T bmax = deg(p_.bias_max_dps);
+    const T bmax = c_.bias_max;
     // Sensor -> ENU: the heading turn applied to the rows of sensor -> I.
     Mat3 r_now;
     r_now.row(0) = head_cos_ * r_ig_.row(0) - head_sin_ * r_ig_.row(1);
@@ -488,16 +486,13 @@ class RobustFilter final : public OrientationFilter<T> {
     bias_elapsed_ = 0;
 
     // Predict: the true bias wanders (random walk).
-    const T q = deg(p_.bias_drift_dps);
-    bias_p_.diagonal().array() += q * q * dtk;
-    const T s0 = deg(p_.bias_sigma_init_dps);
-    bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(s0 * s0);
+    bias_p_.diagonal().array() += c_.drift_sq * dtk;
+    bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(c_.sigma0_sq);
 
     if (s_.rest && p_.bias_at_rest) {
       // z = low-passed gyro = b + noise; H = I. R = density^2 / dt keeps the
       // information per second independent of the rate.
-      const T rn = deg(p_.bias_rest_noise);
-      const Mat3 s = bias_p_ + Mat3::Identity() * (rn * rn / dtk);
+      const Mat3 s = bias_p_ + Mat3::Identity() * (c_.rest_noise_sq / dtk);
       const Mat3 k = bias_p_ * s.inverse();
       s_.bias += k * (gyr_rest_lp_ - s_.bias);
       bias_p_ = (Mat3::Identity() - k) * bias_p_;
@@ -508,8 +503,7 @@ class RobustFilter final : public OrientationFilter<T> {
       // A residual bias e drifts the gyro frame at r e in ENU; the
       // corrections cancel it: -corr_lp = r_lp e. Heading rows count only
       // while the magnetometer is in use.
-      const T mn = deg(p_.bias_motion_noise);
-      Vec3 rdiag = Vec3::Constant(mn * mn / dtk);
+      Vec3 rdiag = Vec3::Constant(c_.motion_noise_sq / dtk);
       if (!p_.use_magnetometer || s_.mag_disturbed || !heading_set_) rdiag[2] = T(1e12);
       const Mat3 s = r_lp_ * bias_p_ * r_lp_.transpose() + Mat3(rdiag.asDiagonal());
       const Mat3 k = bias_p_ * r_lp_.transpose() * s.inverse();
@@ -520,7 +514,35 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.bias_sigma = bias_p_.diagonal().cwiseSqrt();
   }
 
+  /// The parameters the update needs, in T and in SI units (radians), so
+  /// that a float build does no double arithmetic per sample.
+  struct Constants {
+    T sigma0_sq, drift_sq, rest_noise_sq, motion_noise_sq, bias_max;
+    T rest_gyr_sq, rest_acc_sq, rest_min, acc_reject;
+    T learn_s, norm_th, dip_th, innov_th, max_rejection, min_undisturbed, fast_duration;
+  };
+  static Constants constants(const RobustParams& p) {
+    const auto sq = [](T x) { return x * x; };
+    return {sq(deg(p.bias_sigma_init_dps)),
+            sq(deg(p.bias_drift_dps)),
+            sq(deg(p.bias_rest_noise)),
+            sq(deg(p.bias_motion_noise)),
+            deg(p.bias_max_dps),
+            sq(deg(p.rest_gyr_threshold_dps)),
+            sq(T(p.rest_acc_threshold)),
+            T(p.rest_min_duration_s),
+            T(p.acc_reject),
+            T(p.mag_ref_learn_s),
+            T(p.mag_norm_threshold),
+            deg(p.mag_dip_threshold_deg),
+            deg(p.mag_innovation_threshold_deg),
+            T(p.mag_max_rejection_s),
+            T(p.mag_min_undisturbed_s),
+            T(p.mag_fast_duration_s)};
+  }
+
   RobustParams p_;
+  Constants c_;
   InputGate<T> gate_;
   RobustState<T> s_;
   bool started_ = false;
