@@ -102,10 +102,11 @@ TEST(Broad, RobustFilterRegressionOnAllTrials) {
     if (r.name.find("_disturbed_") != std::string::npos) disturbed.push_back(r);
   }
   // Bounds: the measured figures (README, "Accuracy") plus 0.05 degree.
-  EXPECT_LT(eval::mean_errors(res).total_rmse_deg, 1.945 /* measured 1.895 */);
-  EXPECT_LT(eval::mean_errors(res).heading_rmse_deg, 1.70 /* measured 1.649 */);
-  EXPECT_LT(eval::mean_errors(held_out).total_rmse_deg, 2.095 /* measured 2.045 */);
-  EXPECT_LT(eval::mean_errors(disturbed).total_rmse_deg, 2.195 /* measured 2.144 */);
+  EXPECT_LT(eval::mean_errors(res).total_rmse_deg, 1.913 /* measured 1.863 */);
+  EXPECT_LT(eval::mean_errors(res).heading_rmse_deg, 1.728 /* measured 1.678 */);
+  EXPECT_LT(eval::mean_errors(res).inclination_rmse_deg, 0.789 /* measured 0.739 */);
+  EXPECT_LT(eval::mean_errors(held_out).total_rmse_deg, 1.773 /* measured 1.723 */);
+  EXPECT_LT(eval::mean_errors(disturbed).total_rmse_deg, 1.968 /* measured 1.918 */);
   // The float build agrees with the double build on real data.
   opt.single_precision = true;
   const auto res_f = eval::evaluate_trials(all_trials(), opt, 2);
@@ -119,7 +120,7 @@ TEST(Broad, RobustFilterSixDKeepsInclination) {
   eval::RunOptions opt;
   opt.use_magnetometer = false;
   const auto m = eval::mean_errors(eval::evaluate_trials(all_trials(), opt, 2));
-  EXPECT_LT(m.inclination_rmse_deg, 0.89 /* measured 0.840 */);
+  EXPECT_LT(m.inclination_rmse_deg, 0.789 /* measured 0.739 */);
 }
 
 TEST(Broad, ShippedDefaultsAreTheTunerOutput) {

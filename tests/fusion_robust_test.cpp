@@ -287,15 +287,20 @@ TEST(Robust, RejectsAHardIronDisturbanceAndRecovers) {
 }
 
 /// A field that keeps its norm but changes its dip (a ferrous structure
-/// bending the field) is rejected with the dip as the reason.
+/// bending the field) is rejected with the dip as the reason. (The
+/// BROAD-tuned default dip threshold is wide, 60 degrees: on BROAD the norm
+/// does the rejecting. A user who knows the local dip well sets it tighter,
+/// as here.)
 TEST(Robust, FlagsADipChangeWithItsReason) {
   auto data = testing::simulate(
       Quatd(1, 0, 0, 0), [](double t) { return rest_then_wobble(t, 3); }, 20.0, 200.0);
   const Vec3d e = testing::earth_field();
-  const double dip = std::atan2(-e[2], e[1]) - 50 * kRad;  // 50 degrees shallower
+  const double dip = std::atan2(-e[2], e[1]) - 25 * kRad;  // 25 degrees shallower
   const Vec3d bent(0, e.norm() * std::cos(dip), -e.norm() * std::sin(dip));
   bool dip_reason = false, norm_reason = false;
-  fusion::RobustFilter<double> f;
+  fusion::RobustParams p;
+  p.mag_dip_threshold_deg = 10.0;
+  fusion::RobustFilter<double> f(p);
   for (auto& ts : data) {
     if (ts.sample.t_ns > 10'000'000'000) ts.sample.mag = math::rotate_inverse<double>(ts.q, bent);
     f.update(ts.sample);

@@ -17,6 +17,7 @@ void add_fuse_command(CLI::App& app);
 void add_tune_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_ablation_command(CLI::App& app);
+void add_demo_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);
 
 // Shared helpers (common.cpp).

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   mimu::cli::add_tune_command(app);
   mimu::cli::add_bench_command(app);
   mimu::cli::add_ablation_command(app);
+  mimu::cli::add_demo_command(app);
   mimu::cli::add_simulate_command(app);
   try {
     app.parse(argc, argv);

@@ -41,15 +41,14 @@ std::vector<TunedParameter> default_tuned_parameters(const std::string& filter) 
     // (bias_rest_noise) and bias random walk (bias_drift_dps). They belong
     // to the sensor (datasheet, Allan deviation), not to BROAD: tuned, they
     // shrink to fit BROAD's calibrated gyros and the rest estimate stops
-    // averaging.
+    // averaging. Nor what counts as rest (rest_*): tuned on BROAD, whose
+    // rests are real rests and whose motions are brisk, the thresholds grow
+    // until slow steady turns (a pelvis walking a curve) count as rest and
+    // the bias estimate swallows the turn.
     return {{"/tau_acc", 0.2, 30.0},
             {"/tau_mag", 0.5, 200.0},
             {"/bias_motion_noise", 1e-3, 10.0},
             {"/bias_tau_lp", 0.005, 30.0},
-            {"/rest_gyr_threshold_dps", 0.1, 20.0},
-            {"/rest_acc_threshold", 0.01, 5.0},
-            {"/rest_min_duration_s", 0.1, 10.0},
-            {"/rest_tau_lp", 0.05, 5.0},
             {"/mag_norm_threshold", 0.01, 1.0},
             {"/mag_dip_threshold_deg", 0.5, 60.0},
             {"/mag_ref_tau", 0.5, 1000.0},

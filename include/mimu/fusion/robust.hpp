@@ -57,38 +57,35 @@ namespace mimu::fusion {
 /// settles on a large bias_motion_noise and bias_tau_lp, i.e. it weights the
 /// in-motion bias estimate very little on BROAD (README "Ablation").
 struct RobustParams {
-  bool use_magnetometer = true;         // false: 6D mode (heading from the gyro alone)
-  double tau_acc = 2.7510121296140135;  // s: low-pass of specific force in the gyro frame
+  bool use_magnetometer = true;  // false: 6D mode (heading from the gyro alone)
+  double tau_acc = 3.0;          // s: low-pass of specific force in the gyro frame
   double tau_mag =
-      23.343111983718178;   // s: heading follows the magnetometer with this time constant
+      27.759794857342936;   // s: heading follows the magnetometer with this time constant
   double acc_reject = 0.0;  // m/s^2: | |a| - g | above this is an impact, not fed (0: off)
 
   // Gyro bias (Kalman filter, sensor frame).
   bool bias_at_rest = true;
   bool bias_in_motion = true;
-  double bias_sigma_init_dps = 0.5;  // deg/s: prior standard deviation
-  double bias_drift_dps = 0.01;      // deg/s per sqrt(s): random walk of the true bias
-  double bias_motion_noise =
-      2.690868528811886;                      // deg/s * sqrt(s): density of the motion measurement
-  double bias_rest_noise = 0.02;              // deg/s * sqrt(s): density of the rest measurement
-  double bias_tau_lp = 0.005524271728019898;  // s: low-pass of the corrections read as bias
-  double bias_max_dps = 2.0;                  // deg/s: |bias| is clamped to this
-  double rest_gyr_threshold_dps =
-      9.513656920021768;  // deg/s: gyro deviation from its low-pass at rest
-  double rest_acc_threshold =
-      0.9170040432046713;                   // m/s^2: accelerometer deviation from its low-pass
-  double rest_tau_lp = 0.4204482076268573;  // s: the low-pass the deviations are taken from
-  double rest_min_duration_s = 0.75;        // s: this long below both thresholds is rest
+  double bias_sigma_init_dps = 0.5;        // deg/s: prior standard deviation
+  double bias_drift_dps = 0.01;            // deg/s per sqrt(s): random walk of the true bias
+  double bias_motion_noise = 10.0;         // deg/s * sqrt(s): density of the motion measurement
+  double bias_rest_noise = 0.02;           // deg/s * sqrt(s): density of the rest measurement
+  double bias_tau_lp = 1.414213562373095;  // s: low-pass of the corrections read as bias
+  double bias_max_dps = 2.0;               // deg/s: |bias| is clamped to this
+  double rest_gyr_threshold_dps = 2.0;     // deg/s: gyro deviation from its low-pass at rest
+  double rest_acc_threshold = 0.5;         // m/s^2: accelerometer deviation from its low-pass
+  double rest_tau_lp = 0.5;                // s: the low-pass the deviations are taken from
+  double rest_min_duration_s = 1.5;        // s: this long below both thresholds is rest
 
   // Magnetic disturbance handling.
   bool mag_rejection = true;
-  double mag_norm_threshold = 0.23784142300054423;  // relative deviation of |m| from the reference
-  double mag_dip_threshold_deg = 40.0;              // deg: dip deviation from the reference
+  double mag_norm_threshold = 0.23784142300054428;  // relative deviation of |m| from the reference
+  double mag_dip_threshold_deg = 60.0;              // deg: dip deviation from the reference
   double mag_innovation_threshold_deg = 0.0;        // deg: heading innovation (0: off)
   double mag_ref_tau = 30.0;                        // s: the reference follows accepted samples
   double mag_ref_learn_s = 2.0;  // s: after the start, every sample teaches the reference
   double mag_min_undisturbed_s =
-      0.9170040432046713;               // s: undisturbed this long before samples count
+      0.8408964152537145;               // s: undisturbed this long before samples count
   double mag_max_rejection_s = 60.0;    // s: a steady new field is accepted after this
   double mag_new_field_tau = 3.0;       // s: low-pass of the candidate new field
   double mag_fast_tau = 1.0;            // s: heading time constant right after re-acceptance
