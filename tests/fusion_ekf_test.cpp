@@ -20,16 +20,7 @@ Vec3d wobble(double t) {
   return Vec3d(0.8 * std::sin(1.3 * t), 0.6 * std::cos(0.7 * t), 0.9 * std::sin(0.5 * t + 1.0));
 }
 
-template <typename T>
-fusion::ImuSample<T> cast_sample(const fusion::ImuSample<double>& s) {
-  fusion::ImuSample<T> o;
-  o.t_ns = s.t_ns;
-  o.gyr = s.gyr.cast<T>();
-  o.acc = s.acc.cast<T>();
-  o.mag = s.mag.cast<T>();
-  o.has_mag = s.has_mag;
-  return o;
-}
+using testing::cast_sample;
 
 /// Largest error (deg) after `skip` samples.
 template <typename T>

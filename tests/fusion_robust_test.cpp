@@ -29,16 +29,7 @@ Vec3d rest_then_wobble(double t, double rest_s) {
   return t < rest_s ? Vec3d::Zero() : wobble(t - rest_s);
 }
 
-template <typename T>
-fusion::ImuSample<T> cast_sample(const fusion::ImuSample<double>& s) {
-  fusion::ImuSample<T> o;
-  o.t_ns = s.t_ns;
-  o.gyr = s.gyr.cast<T>();
-  o.acc = s.acc.cast<T>();
-  o.mag = s.mag.cast<T>();
-  o.has_mag = s.has_mag;
-  return o;
-}
+using testing::cast_sample;
 
 double angle_deg(const Eigen::Vector4d& a, const Quatd& b) {
   return math::quat_angle_between<double>(a, b) * kDeg;

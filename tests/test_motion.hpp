@@ -56,4 +56,16 @@ std::vector<TruthSample> simulate(const Quatd& q0, RateFn omega, double duration
   return out;
 }
 
+/// The same sample in another scalar type (for the float builds).
+template <typename T>
+fusion::ImuSample<T> cast_sample(const fusion::ImuSample<double>& s) {
+  fusion::ImuSample<T> o;
+  o.t_ns = s.t_ns;
+  o.gyr = s.gyr.cast<T>();
+  o.acc = s.acc.cast<T>();
+  o.mag = s.mag.cast<T>();
+  o.has_mag = s.has_mag;
+  return o;
+}
+
 }  // namespace mimu::testing

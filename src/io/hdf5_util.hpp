@@ -10,9 +10,38 @@
 #include <hdf5.h>
 
 #include <cstddef>
+#include <filesystem>
 #include <mutex>
 #include <string>
+#include <system_error>
 #include <vector>
+
+namespace mimu::io {
+
+/// Removes a half-written output when a write fails, so that no truncated
+/// file is mistaken for a result later. Declared before the file handle (so
+/// it runs after the close) and armed once the file exists.
+class RemoveOnFailure {
+ public:
+  explicit RemoveOnFailure(std::string path) : path_(std::move(path)) {}
+  ~RemoveOnFailure() {
+    if (armed_ && !done_) {
+      std::error_code ec;
+      std::filesystem::remove(path_, ec);
+    }
+  }
+  RemoveOnFailure(const RemoveOnFailure&) = delete;
+  RemoveOnFailure& operator=(const RemoveOnFailure&) = delete;
+  void arm() { armed_ = true; }
+  void commit() { done_ = true; }
+
+ private:
+  std::string path_;
+  bool armed_ = false;
+  bool done_ = false;
+};
+
+}  // namespace mimu::io
 
 namespace mimu::io::h5 {
 

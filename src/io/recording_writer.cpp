@@ -11,27 +11,6 @@
 namespace mimu::io {
 namespace {
 
-// Removes a half-written file when a write throws (armed once it exists).
-class RemoveOnFailure {
- public:
-  explicit RemoveOnFailure(std::string path) : path_(std::move(path)) {}
-  ~RemoveOnFailure() {
-    if (armed_ && !done_) {
-      std::error_code ec;
-      std::filesystem::remove(path_, ec);
-    }
-  }
-  RemoveOnFailure(const RemoveOnFailure&) = delete;
-  RemoveOnFailure& operator=(const RemoveOnFailure&) = delete;
-  void arm() { armed_ = true; }
-  void commit() { done_ = true; }
-
- private:
-  std::string path_;
-  bool armed_ = false;
-  bool done_ = false;
-};
-
 class Writer {
  public:
   explicit Writer(const std::string& path) : path_(path) {}

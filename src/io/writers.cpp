@@ -36,29 +36,6 @@ void check_estimates(const std::string& path, const Estimates& est) {
   if (!est.flags.empty()) check(est.flags.size(), "flags");
 }
 
-// Removes a half-written output when a write fails, so that no truncated file
-// is mistaken for a result later. Declared before the file handle (so it runs
-// after the close) and armed once the file exists.
-class RemoveOnFailure {
- public:
-  explicit RemoveOnFailure(std::string path) : path_(std::move(path)) {}
-  ~RemoveOnFailure() {
-    if (armed_ && !done_) {
-      std::error_code ec;
-      std::filesystem::remove(path_, ec);
-    }
-  }
-  RemoveOnFailure(const RemoveOnFailure&) = delete;
-  RemoveOnFailure& operator=(const RemoveOnFailure&) = delete;
-  void arm() { armed_ = true; }
-  void commit() { done_ = true; }
-
- private:
-  std::string path_;
-  bool armed_ = false;
-  bool done_ = false;
-};
-
 // Exact: integer seconds and nanoseconds, no rounding through double.
 void append_time_s(fmt::memory_buffer& out, std::int64_t ns) {
   const bool negative = ns < 0;
