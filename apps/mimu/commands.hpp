@@ -18,6 +18,8 @@ void add_tune_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_ablation_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);
+void add_calibrate_command(CLI::App& app);
+void add_allan_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 

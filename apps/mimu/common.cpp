@@ -5,6 +5,7 @@
 #include "commands.hpp"
 #include "mimu/fusion/registry.hpp"
 #include "mimu/io/readers.hpp"
+#include "mimu/sensor/calibration_image.hpp"
 
 namespace mimu::cli {
 
@@ -24,7 +25,7 @@ void FilterOptions::add_to(CLI::App& cmd) {
       ->capture_default_str();
   cmd.add_option("--params", params_file,
                  "JSON file with filter parameters (any subset of `mimu tune --print-defaults`)");
-  cmd.add_option("--calibration", calibration_file, "Node calibration JSON (Eq. 4-6 applied)");
+  cmd.add_option("--calibration", calibration_file, "Node calibration: JSON or EEPROM image (.bin) (Eq. 4-6 applied)");
   cmd.add_option("--gyro-bias", gyro_bias,
                  "In-field static gyro bias from the initial rest: default (on for ekf1/ekf2, off "
                  "for the baselines), static, none")
@@ -61,7 +62,7 @@ eval::RunOptions FilterOptions::to_run_options() const {
       throw std::runtime_error(fmt::format("{}: {}", params_file, e.what()));
     }
   }
-  if (!calibration_file.empty()) o.calibration = sensor::read_calibration_json(calibration_file);
+  if (!calibration_file.empty()) o.calibration = sensor::read_calibration_file(calibration_file);
   if (gyro_bias == "static") o.static_gyro_bias = true;
   if (gyro_bias == "none") o.static_gyro_bias = false;
   o.single_precision = single_precision;

@@ -16,6 +16,8 @@ int main(int argc, char** argv) {
   mimu::cli::add_bench_command(app);
   mimu::cli::add_ablation_command(app);
   mimu::cli::add_simulate_command(app);
+  mimu::cli::add_calibrate_command(app);
+  mimu::cli::add_allan_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
