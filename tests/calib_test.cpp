@@ -16,6 +16,7 @@
 //   within 0.1 uT (noise 0.15 uT per sample, 25 000 samples), dip within 0.1 deg.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -124,6 +125,11 @@ TEST(CalibAccel, RecoversScaleMisalignmentAndBias) {
   }
   EXPECT_LT(max_abs(s - l), 1e-3);
   EXPECT_LT(r.rms_after, 0.1 * r.rms_before);
+  std::printf(
+      "accelerometer: max |S - S_true| %.1e, bias error %.1e m/s^2 (sigma %.1e), rms %.4f -> "
+      "%.5f\n",
+      max_abs(s - l), (r.calibration.bias() - o.calibration.acc.bias()).cwiseAbs().maxCoeff(),
+      r.bias_sigma.maxCoeff(), r.rms_before, r.rms_after);
 }
 
 TEST(CalibAccel, WarnsWhenPosesDoNotExciteAllAxes) {
@@ -171,6 +177,13 @@ TEST(CalibGyro, RecoversScaleWithoutTurntable) {
     EXPECT_LT(std::abs(g.calibration.bias()[i] - truth[i]), 3 * g.bias_sigma[i] + 0.1 * kDeg / 16.4)
         << i;
   EXPECT_LT(g.rms_after, 0.05 * g.rms_before);
+  std::printf(
+      "gyroscope (poses): frame rotation %.3f deg, max |S - S_true Q^T| %.1e, bias error %.1e "
+      "rad/s (sigma %.1e), rms %.3f -> %.4f deg\n",
+      std::acos(std::clamp((q.trace() - 1) / 2, -1.0, 1.0)) / kDeg,
+      max_abs(g.calibration.scale_misalignment() - expect),
+      (g.calibration.bias() - truth).cwiseAbs().maxCoeff(), g.bias_sigma.maxCoeff(), g.rms_before,
+      g.rms_after);
 }
 
 TEST(CalibGyro, RecoversScaleFromTurntable) {
@@ -190,6 +203,9 @@ TEST(CalibGyro, RecoversScaleFromTurntable) {
   EXPECT_LT(max_abs(g.calibration.scale_misalignment() - s_true), 1e-3)
       << g.calibration.scale_misalignment() << "\n"
       << s_true;
+  std::printf("gyroscope (turn-table): max |S - S_true| %.1e, bias error %.1e rad/s\n",
+              max_abs(g.calibration.scale_misalignment() - s_true),
+              (g.calibration.bias() - o.calibration.gyr.bias()).cwiseAbs().maxCoeff());
   double drift = 0;
   for (const auto& b : o.truth_gyr_bias)
     drift = std::max(drift, (b - o.calibration.gyr.bias()).cwiseAbs().maxCoeff());
@@ -217,6 +233,12 @@ TEST(CalibMag, EllipsoidAndAlignmentRecoverSoftAndHardIron) {
   EXPECT_NEAR(m.dip_deg, std::atan2(45.0, 19.0) / kDeg, 0.1);
   EXPECT_LT(m.after.std, 0.1 * m.before.std);
   EXPECT_LT(m.dip_std_after_deg, m.dip_std_before_deg);
+  std::printf(
+      "magnetometer: max |S - S_true Q^T| %.1e, hard iron error %.3f uT, dip %.3f deg, norm std "
+      "%.2f -> %.3f uT\n",
+      max_abs(m.calibration.scale_misalignment() - expect),
+      (m.calibration.bias() - o.calibration.mag.bias()).cwiseAbs().maxCoeff(), m.dip_deg,
+      m.before.std, m.after.std);
 }
 
 sensor::NodeCalibration sample_calibration() {

@@ -180,11 +180,25 @@ MagCalResult calibrate_magnetometer(std::span<const Eigen::Vector3d> mag,
   for (const auto& m : all) cal.push_back(res.calibration.apply(Eigen::Vector3d(m)));
   res.before = norm_spread(all);
   res.after = norm_spread(cal);
-  if (res.after.std > 0.02 * res.after.mean)
+  // The sensor's own noise, from the scatter within the static poses: a norm
+  // spread well above it means the field itself changed (disturbances).
+  double var = 0;
+  std::size_t nvar = 0;
+  for (const auto& iv : det.intervals) {
+    const Eigen::Vector3d mean = res.calibration.apply(Eigen::Vector3d(interval_mean(mag, iv)));
+    if (!mean.allFinite()) continue;
+    for (std::size_t i = iv.begin; i < iv.end; ++i) {
+      if (!mag[i].allFinite()) continue;
+      var += (res.calibration.apply(Eigen::Vector3d(mag[i])) - mean).squaredNorm() / 3.0;
+      ++nvar;
+    }
+  }
+  res.noise_ut = nvar > 0 ? std::sqrt(var / static_cast<double>(nvar)) : 0.0;
+  if (res.after.std > 2.0 * res.noise_ut + 0.005 * res.after.mean)
     res.warnings.push_back(fmt::format(
-        "the calibrated field norm still varies by {:.1f} % (std): magnetic disturbances during "
-        "the recording?",
-        100 * res.after.std / res.after.mean));
+        "the calibrated field norm still varies by {:.2f} uT (std), more than the sensor noise "
+        "({:.2f} uT) explains: magnetic disturbances during the recording?",
+        res.after.std, res.noise_ut));
   return res;
 }
 

@@ -40,6 +40,7 @@ struct MagCalResult {
   NormSpread before, after;  // field norm over every sample used, raw / calibrated
   double dip_deg = 0;        // field below the horizontal, from the static poses
   double dip_std_before_deg = 0, dip_std_after_deg = 0;  // scatter over the poses
+  double noise_ut = 0;  // per-axis noise seen within the static poses
   std::size_t samples = 0, poses = 0;
   int iterations = 0;
   std::vector<std::string> warnings;
