@@ -25,7 +25,8 @@ void FilterOptions::add_to(CLI::App& cmd) {
       ->capture_default_str();
   cmd.add_option("--params", params_file,
                  "JSON file with filter parameters (any subset of `mimu tune --print-defaults`)");
-  cmd.add_option("--calibration", calibration_file, "Node calibration: JSON or EEPROM image (.bin) (Eq. 4-6 applied)");
+  cmd.add_option("--calibration", calibration_file,
+                 "Node calibration: JSON or EEPROM image (.bin) (Eq. 4-6 applied)");
   cmd.add_option("--gyro-bias", gyro_bias,
                  "In-field static gyro bias from the initial rest: default (on for ekf1/ekf2, off "
                  "for the baselines), static, none")
