@@ -21,6 +21,8 @@ void add_demo_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);
 void add_experiment_command(CLI::App& app);
 void add_align_command(CLI::App& app);
+void add_calibrate_command(CLI::App& app);
+void add_allan_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 

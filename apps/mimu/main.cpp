@@ -19,6 +19,8 @@ int main(int argc, char** argv) {
   mimu::cli::add_simulate_command(app);
   mimu::cli::add_experiment_command(app);
   mimu::cli::add_align_command(app);
+  mimu::cli::add_calibrate_command(app);
+  mimu::cli::add_allan_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
