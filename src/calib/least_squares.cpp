@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <unsupported/Eigen/LevenbergMarquardt>
 
 namespace mimu::calib {
 namespace {
@@ -26,6 +27,31 @@ Eigen::MatrixXd jacobian(const ResidualFunction& f, const Eigen::VectorXd& x, in
   return j;
 }
 
+/// The problem in the shape Eigen's Levenberg-Marquardt (MINPACK's lmder,
+/// unsupported/Eigen/LevenbergMarquardt, part of libeigen3-dev) asks for.
+struct Problem : Eigen::DenseFunctor<double> {
+  Problem(const ResidualFunction& f, int n, int m, const LmOptions& opt)
+      : Eigen::DenseFunctor<double>(n, m), f_(f), m_(m), opt_(opt) {}
+  int operator()(const Eigen::VectorXd& x, Eigen::VectorXd& r) const {
+    f_(x, r);
+    if (opt_.progress) opt_.progress(++calls_, 0.5 * r.squaredNorm());
+    return r.allFinite() ? 0 : -1;  // a negative value stops the solver
+  }
+  int df(const Eigen::VectorXd& x, Eigen::MatrixXd& j) const {
+    j = jacobian(f_, x, m_);
+    ++jacobians_;  // one per iteration of the solver
+    return 0;
+  }
+  int jacobians() const { return jacobians_; }
+
+ private:
+  const ResidualFunction& f_;
+  int m_;
+  const LmOptions& opt_;
+  mutable int calls_ = 0;
+  mutable int jacobians_ = 0;
+};
+
 }  // namespace
 
 LmResult levenberg_marquardt(const ResidualFunction& f, const Eigen::VectorXd& x0, int m,
@@ -38,52 +64,22 @@ LmResult levenberg_marquardt(const ResidualFunction& f, const Eigen::VectorXd& x
   f(res.x, res.residuals);
   if (!res.residuals.allFinite())
     throw std::invalid_argument("levenberg_marquardt: non-finite residual at the start");
+  Problem problem(f, static_cast<int>(n), m, opt);
+  Eigen::LevenbergMarquardt<Problem> lm(problem);
+  lm.setMaxfev(opt.max_iterations * static_cast<int>(n + 1));
+  lm.setFtol(opt.cost_tolerance);
+  lm.setXtol(opt.step_tolerance);
+  const Eigen::LevenbergMarquardtSpace::Status status = lm.minimize(res.x);
+  res.iterations = problem.jacobians();
+  res.converged = status == Eigen::LevenbergMarquardtSpace::RelativeReductionTooSmall ||
+                  status == Eigen::LevenbergMarquardtSpace::RelativeErrorTooSmall ||
+                  status == Eigen::LevenbergMarquardtSpace::RelativeErrorAndReductionTooSmall ||
+                  status == Eigen::LevenbergMarquardtSpace::CosinusTooSmall ||
+                  status == Eigen::LevenbergMarquardtSpace::FtolTooSmall ||
+                  status == Eigen::LevenbergMarquardtSpace::XtolTooSmall ||
+                  status == Eigen::LevenbergMarquardtSpace::GtolTooSmall;
+  f(res.x, res.residuals);
   res.cost = 0.5 * res.residuals.squaredNorm();
-  double lambda = opt.initial_lambda;
-  Eigen::VectorXd r_new(m);
-  for (int it = 0; it < opt.max_iterations; ++it) {
-    res.iterations = it + 1;
-    const Eigen::MatrixXd j = jacobian(f, res.x, m);
-    const Eigen::MatrixXd jtj = j.transpose() * j;
-    const Eigen::VectorXd g = j.transpose() * res.residuals;
-    if (g.lpNorm<Eigen::Infinity>() < 1e-300) {
-      res.converged = true;
-      break;
-    }
-    bool accepted = false;
-    // Raise the damping until the step lowers the cost (or give up).
-    for (int tries = 0; tries < 30 && !accepted; ++tries) {
-      Eigen::MatrixXd a = jtj;
-      for (Eigen::Index k = 0; k < n; ++k) a(k, k) += lambda * std::max(jtj(k, k), 1e-12);
-      const Eigen::VectorXd step = a.ldlt().solve(-g);
-      if (!step.allFinite()) {
-        lambda *= 10;
-        continue;
-      }
-      const Eigen::VectorXd x_new = res.x + step;
-      f(x_new, r_new);
-      const double cost_new = r_new.allFinite() ? 0.5 * r_new.squaredNorm() : INFINITY;
-      if (cost_new < res.cost) {
-        const double decrease = (res.cost - cost_new) / std::max(res.cost, 1e-300);
-        const double step_rel = step.norm() / std::max(1e-12, res.x.norm());
-        res.x = x_new;
-        res.residuals = r_new;
-        res.cost = cost_new;
-        lambda = std::max(lambda / 10, 1e-12);
-        accepted = true;
-        if (decrease < opt.cost_tolerance || step_rel < opt.step_tolerance) res.converged = true;
-      } else {
-        lambda *= 10;
-      }
-    }
-    if (opt.progress) opt.progress(it + 1, res.cost);
-    if (!accepted) {
-      // No damping lowers the cost: at a minimum to rounding.
-      res.converged = true;
-      break;
-    }
-    if (res.converged) break;
-  }
   const Eigen::MatrixXd j = jacobian(f, res.x, m);
   const Eigen::MatrixXd jtj = j.transpose() * j;
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(jtj);

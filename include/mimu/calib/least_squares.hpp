@@ -1,8 +1,8 @@
-// Dense nonlinear least squares (Levenberg-Marquardt) for the calibration
-// fits of section 4.2. The problems are small (at most 12 parameters, a few
-// hundred residuals or one residual triple per motion), so a dense solver on
-// Eigen with a finite-difference Jacobian is enough; docs/calibration.md says
-// why this rather than Ceres.
+// Dense nonlinear least squares for the calibration fits of section 4.2:
+// Eigen's Levenberg-Marquardt (MINPACK's lmder, unsupported/Eigen) with a
+// central-difference Jacobian, plus the covariance and conditioning the fits
+// report. The problems are small (at most 12 parameters); docs/calibration.md
+// says why this rather than Ceres.
 #pragma once
 
 #include <Eigen/Core>
@@ -18,8 +18,7 @@ struct LmOptions {
   int max_iterations = 200;
   double cost_tolerance = 1e-14;  // stop when the relative cost decrease falls below
   double step_tolerance = 1e-12;  // or the step's norm relative to x does
-  double initial_lambda = 1e-3;
-  /// Called after every accepted or rejected step (iteration, cost); for
+  /// Called after every evaluation of the residuals (count, cost); for
   /// progress on long fits.
   std::function<void(int, double)> progress;
 };
