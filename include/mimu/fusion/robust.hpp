@@ -236,14 +236,15 @@ class RobustFilter final : public OrientationFilter<T> {
       detect_rest(in, dt);
       correction += correct_inclination(in.acc, dt);
     }
-    r_ig_ = math::rotation_matrix(math::quat_multiply(q_inc_, q_gyro_));  // sensor -> I
+    const Quat<T> q_ig = math::quat_multiply(q_inc_, q_gyro_);  // sensor -> I
+    r_ig_ = math::rotation_matrix(q_ig);
     bool heading_corrected = false;
     if (mag_ok) {
       const T before = s_.heading_offset;
       heading_corrected = correct_heading(in.mag);
       if (heading_corrected) correction[2] = wrap(s_.heading_offset - before);
     }
-    q_out_ = compose();
+    q_out_ = compose(q_ig);
     if (p_.bias_at_rest || p_.bias_in_motion) update_bias(dt, correction, heading_corrected);
     if (s_.rest) flags_ |= kFlagRest;
   }
@@ -265,9 +266,9 @@ class RobustFilter final : public OrientationFilter<T> {
     head_cos_ = c * c - sn * sn;
     head_sin_ = T(2) * c * sn;
   }
-  Quat<T> compose() const {
-    return math::quat_normalized(
-        math::quat_multiply(q_head_, math::quat_multiply(q_inc_, q_gyro_)));
+  /// Sensor -> ENU from sensor -> I (q_inclination (x) q_gyro).
+  Quat<T> compose(const Quat<T>& q_ig) const {
+    return math::quat_normalized(math::quat_multiply(q_head_, q_ig));
   }
 
   void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
@@ -295,7 +296,7 @@ class RobustFilter final : public OrientationFilter<T> {
       if (!seeded_reference_) learn_reference();
       since_mag_ = 0;
     }
-    q_out_ = compose();
+    q_out_ = compose(q_gyro_);  // q_inclination is the identity at the start
     started_ = true;
   }
 
@@ -357,6 +358,19 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.mag_dip = std::atan2(m_i[2], h);
     return h;
   }
+  /// kFlagMagDisturbedNorm / Dip when the last sample's field is off a
+  /// (reference or candidate) norm and dip by more than the thresholds.
+  std::uint32_t field_deviation(T norm, T dip) const {
+    std::uint32_t r = 0;
+    if (std::abs(s_.mag_norm - norm) > c_.norm_th * norm) r |= kFlagMagDisturbedNorm;
+    if (std::abs(s_.mag_dip - dip) > c_.dip_th) r |= kFlagMagDisturbedDip;
+    return r;
+  }
+  /// A (reference or candidate) norm and dip low-passed toward the last sample.
+  void follow_field(T a, T& norm, T& dip) const {
+    norm += a * (s_.mag_norm - norm);
+    dip += a * (s_.mag_dip - dip);
+  }
   void learn_reference() {
     s_.mag_ref_norm = s_.mag_norm;
     s_.mag_ref_dip = s_.mag_dip;
@@ -374,24 +388,19 @@ class RobustFilter final : public OrientationFilter<T> {
     const T azimuth = std::atan2(m_i[0], m_i[1]);    // of the field, clockwise from I's y
     if (!s_.mag_ref_valid) learn_reference();
 
+    s_.heading_innovation = wrap(azimuth - s_.heading_offset);
     std::uint32_t reasons = 0;
     const bool learning = !seeded_reference_ && since_start_ < c_.learn_s;
     if (learning) {
       // The dip is only as good as the inclination, which is still settling
       // right after the start: learn the reference quickly, reject nothing.
-      const T a = a_learn_(dt_mag);
-      s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
-      s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
+      follow_field(a_learn_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip);
     } else if (p_.mag_rejection) {
-      if (std::abs(s_.mag_norm - s_.mag_ref_norm) > c_.norm_th * s_.mag_ref_norm)
-        reasons |= kFlagMagDisturbedNorm;
-      if (std::abs(s_.mag_dip - s_.mag_ref_dip) > c_.dip_th) reasons |= kFlagMagDisturbedDip;
-      if (heading_set_ && c_.innov_th > T(0) &&
-          std::abs(wrap(azimuth - s_.heading_offset)) > c_.innov_th)
+      reasons = field_deviation(s_.mag_ref_norm, s_.mag_ref_dip);
+      if (heading_set_ && c_.innov_th > T(0) && std::abs(s_.heading_innovation) > c_.innov_th)
         reasons |= kFlagMagDisturbedInnovation;
     }
     s_.mag_reject_reasons = reasons;
-    s_.heading_innovation = wrap(azimuth - s_.heading_offset);
 
     if (reasons != 0) {
       s_.mag_disturbed = true;
@@ -399,8 +408,7 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.mag_undisturbed_duration = 0;
       track_candidate(dt_mag);
       if (s_.mag_disturbed_duration >= c_.max_rejection && cand_valid_ &&
-          std::abs(s_.mag_norm - cand_norm_) < c_.norm_th * cand_norm_ &&
-          std::abs(s_.mag_dip - cand_dip_) < c_.dip_th) {
+          field_deviation(cand_norm_, cand_dip_) == 0) {
         // The field has changed for good (a new room, a magnet that stays):
         // take it as the reference and converge quickly.
         s_.mag_ref_norm = cand_norm_;
@@ -426,9 +434,7 @@ class RobustFilter final : public OrientationFilter<T> {
       }
       // The reference follows the accepted field slowly (indoor fields vary
       // with position).
-      const T a = a_ref_(dt_mag);
-      s_.mag_ref_norm += a * (s_.mag_norm - s_.mag_ref_norm);
-      s_.mag_ref_dip += a * (s_.mag_dip - s_.mag_ref_dip);
+      follow_field(a_ref_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip);
     }
 
     if (!heading_set_) {
@@ -450,9 +456,7 @@ class RobustFilter final : public OrientationFilter<T> {
       cand_valid_ = true;
       return;
     }
-    const T a = a_candidate_(dt_mag);
-    cand_norm_ += a * (s_.mag_norm - cand_norm_);
-    cand_dip_ += a * (s_.mag_dip - cand_dip_);
+    follow_field(a_candidate_(dt_mag), cand_norm_, cand_dip_);
   }
 
   /// Kalman update of the gyro bias. correction: this step's earth-frame
