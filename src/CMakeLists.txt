@@ -8,7 +8,10 @@ file(GLOB_RECURSE MIMU_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/plot/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/calib/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/exp/*.cpp)
+     ${CMAKE_CURRENT_SOURCE_DIR}/exp/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/hub/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/body/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/net/*.cpp)
 
 add_library(mimu STATIC ${MIMU_SOURCES})
 add_library(mimu::mimu ALIAS mimu)
