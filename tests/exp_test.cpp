@@ -33,8 +33,12 @@ TEST(Experiments, IntegrationErrorAt1kHzBelow100HzInFastGestures) {
     // must be far worse, in every fast gesture.
     EXPECT_LT(hi, 0.5 * lo) << "seed " << seed;
     EXPECT_EQ(f.at("fast_gestures_where_1khz_is_better").get<std::size_t>(), fast);
-    // The 100 Hz accelerometer misses part of the fast gestures' signal.
-    EXPECT_GT(f.at("fast_mean_acc_missed_at_100hz_rms_m_s2").get<double>(), 0.05);
+    // Figure 8: a sudden gesture ends in a landing that rings for a few tens
+    // of ms; the 100 Hz accelerometer misses its peaks and most of its shape.
+    const double peak_hi = f.at("fast_mean_peak_acc_1khz_m_s2").get<double>();
+    const double peak_lo = f.at("fast_mean_peak_acc_100hz_m_s2").get<double>();
+    EXPECT_LT(peak_lo, 0.8 * peak_hi) << "seed " << seed;
+    EXPECT_GT(f.at("fast_mean_acc_missed_at_100hz_rms_m_s2").get<double>(), 2.0) << "seed " << seed;
   }
 }
 

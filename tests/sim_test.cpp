@@ -63,8 +63,12 @@ TEST(SimTruth, RateIntegratesToOrientation) {
     for (std::size_t node : {std::size_t{0}, sc.nodes.size() - 1}) {
       const sim::NodeOutput o = sim::simulate_node(sc, node, sim::sim_options(c));
       // The 10 kHz RK4 integration of the truth rate agrees with the motion's
-      // analytic orientation: the rate is the orientation's derivative.
-      EXPECT_LT(o.max_integration_error_rad, 1e-8) << name << " node " << node;
+      // analytic orientation: the rate is the orientation's derivative. The
+      // sudden scenario's landings ring at 60 Hz, where RK4's truncation
+      // (h^4 times the fifth derivative) reaches ~1e-7 rad over a ringing; a
+      // wrong rate formula would be off by orders of magnitude more.
+      const double tol = std::string(name) == "sudden" ? 2e-7 : 1e-8;
+      EXPECT_LT(o.max_integration_error_rad, tol) << name << " node " << node;
       // And integrating the 1 kHz truth samples (midpoint rate per step)
       // stays on the truth orientation to a small fraction of a degree.
       math::Quat<double> q = o.quat[0];

@@ -20,6 +20,7 @@ using Eigen::Vector3d;
 using Eigen::Vector4d;
 
 constexpr double kFastDps = 200.0;  // a gesture whose peak rate exceeds this is "fast"
+constexpr double kLandingS = 0.06;  // the landing's ringing lasts ~12 rise times of 4 ms
 
 struct Calibrated {
   std::vector<double> t;
@@ -94,12 +95,14 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
     const std::size_t h1 = index_at(seg.t0 + seg.duration, 1000.0, ch.t.size(), true);
     const std::size_t l0 = index_at(seg.t0, 100.0, cl.t.size(), false);
     const std::size_t l1 = index_at(seg.t0 + seg.duration, 100.0, cl.t.size(), true);
+    // The accelerometer window also holds the landing after the gesture (a
+    // sudden gesture ends in an impact, sim::HandheldParams::impact_acc_m_s2).
+    const std::size_t ha1 = index_at(seg.t0 + seg.duration + kLandingS, 1000.0, ch.t.size(), true);
+    const std::size_t la1 = index_at(seg.t0 + seg.duration + kLandingS, 100.0, cl.t.size(), true);
     double peak = 0, ap_hi = 0, ap_lo = 0;
-    for (std::size_t k = h0; k <= h1; ++k) {
-      peak = std::max(peak, hi.out.truth_gyr[k].norm() / kDeg);
-      ap_hi = std::max(ap_hi, std::abs(ch.acc[k].norm() - g));
-    }
-    for (std::size_t k = l0; k <= l1; ++k) ap_lo = std::max(ap_lo, std::abs(cl.acc[k].norm() - g));
+    for (std::size_t k = h0; k <= h1; ++k) peak = std::max(peak, hi.out.truth_gyr[k].norm() / kDeg);
+    for (std::size_t k = h0; k <= ha1; ++k) ap_hi = std::max(ap_hi, std::abs(ch.acc[k].norm() - g));
+    for (std::size_t k = l0; k <= la1; ++k) ap_lo = std::max(ap_lo, std::abs(cl.acc[k].norm() - g));
     const auto eh = integrate(hi, ch, h0, h1);
     const auto el = integrate(lo, cl, l0, l1);
     const double mh = *std::max_element(eh.begin(), eh.end());
@@ -107,7 +110,7 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
     // What a 100 Hz accelerometer misses: the 1 kHz signal minus the 100 Hz
     // one interpolated linearly back onto the 1 kHz times.
     std::vector<double> d;
-    for (std::size_t k = h0; k <= h1; ++k) {
+    for (std::size_t k = h0; k <= ha1; ++k) {
       const double tl = ch.t[k] * 100.0;
       const auto j = std::min(cl.t.size() - 2, static_cast<std::size_t>(tl));
       const double u = std::clamp(tl - static_cast<double>(j), 0.0, 1.0);
@@ -174,7 +177,7 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
   f["gestures"] = gestures;
 
   // Figures 8 and 9: the fastest gesture at both rates.
-  const double w0 = fastest_seg->t0 - 0.15, w1 = fastest_seg->t0 + fastest_seg->duration + 0.15;
+  const double w0 = fastest_seg->t0 - 0.05, w1 = fastest_seg->t0 + fastest_seg->duration + 0.1;
   auto axis_of_largest = [&](const std::vector<Vector3d>& v) {
     Vector3d lo_v = Vector3d::Constant(1e300), hi_v = Vector3d::Constant(-1e300);
     for (std::size_t k = 0; k < v.size(); ++k)
@@ -194,13 +197,15 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
   const char* axes = "xyz";
   auto two_rates = [&](const std::string& title, const std::vector<Vector3d>& vh,
                        const std::vector<Vector3d>& vl, int axis, double scale,
-                       const std::string& ylabel) {
+                       const std::string& ylabel, double lo_t = -1, double hi_t = -1) {
+    if (lo_t < 0) lo_t = w0;
+    if (hi_t < 0) hi_t = w1;
     plot::Panel p;
     p.title = title;
     p.xlabel = "time (s)";
     p.ylabel = ylabel;
-    p.series.push_back(series("1000 Hz", ch.t, comp(vh, axis, scale), 1, "#1f77b4", w0, w1));
-    plot::Series s = series("100 Hz", cl.t, comp(vl, axis, scale), 1, "#d62728", w0, w1);
+    p.series.push_back(series("1000 Hz", ch.t, comp(vh, axis, scale), 1, "#1f77b4", lo_t, hi_t));
+    plot::Series s = series("100 Hz", cl.t, comp(vl, axis, scale), 1, "#d62728", lo_t, hi_t);
     s.style = "linespoints";
     p.series.push_back(s);
     return p;
@@ -212,6 +217,11 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
   f8.panels.push_back(two_rates("specific force norm |f|", ch.acc, cl.acc, -1, 1.0, "m/s^2"));
   f8.panels.push_back(two_rates(fmt::format("accelerometer {} axis", axes[ax_acc]), ch.acc, cl.acc,
                                 ax_acc, 1.0, "m/s^2"));
+  // The landing, zoomed: a ringing of a few ms period that 100 Hz aliases.
+  const double land = fastest_seg->t0 + fastest_seg->duration;
+  f8.panels.push_back(two_rates(
+      fmt::format("landing at the end of the gesture, zoomed: accelerometer {} axis", axes[ax_acc]),
+      ch.acc, cl.acc, ax_acc, 1.0, "m/s^2", land - 0.015, land + kLandingS));
   const std::string fig8 = out.figure(f8, "fig08_accelerometer.png");
   plot::Figure f9;
   f9.title = "Fig. 9: rate gyro at 1000 Hz and 100 Hz, fastest gesture";
@@ -273,8 +283,11 @@ accelerometer, interpolated back onto the 1 kHz times, misses {:.2f} m/s^2 rms o
 the 1 kHz signal in fast gestures.
 
 - `{}` (Figure 8): specific-force norm and the most active accelerometer axis
-  during the fastest gesture ({:.0f} deg/s peak) at both rates: the 100 Hz
-  samples (points) skip the short peaks the 1 kHz trace shows.
+  during the fastest gesture ({:.0f} deg/s peak) at both rates, and the
+  landing that ends it zoomed in: the platform set down hard rings for a few
+  tens of ms; the 1 kHz trace resolves the ringing, the 100 Hz samples
+  (points) catch one or two arbitrary phases of it (aliasing) and miss its
+  peaks.
 - `{}` (Figure 9): gyro axis and rate norm in the same window: 100 Hz looks
   like a fair sampling of the trajectory, but the rate is far from linear
   between two 100 Hz samples (the constant-angular-acceleration assumption of

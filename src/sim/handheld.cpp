@@ -115,6 +115,12 @@ HandheldMotion::HandheldMotion(const HandheldParams& p, double duration_s, std::
     rest.t0 = t;
     rest.from = rest.to = to;
     rest.duration = rng.uniform(p.rest_s.lo, p.rest_s.hi);
+    if (sudden && p.impact_acc_m_s2 > 0) {
+      // Peak acceleration of A w(u) sin(w u) is close to A (2 pi f)^2.
+      const double w = 2 * kPi * p.impact_hz;
+      rest.impact_shift = random_unit(rng) * (p.impact_acc_m_s2 / (w * w));
+      rest.impact_axis = random_unit(rng) * p.impact_angle_rad;
+    }
     segments_.push_back(rest);
     t += rest.duration;
     cur = to;
@@ -136,6 +142,19 @@ const HandheldMotion::Segment& HandheldMotion::segment_at(double t) const {
                              [](double v, const Segment& s) { return v < s.t0; });
   if (it == segments_.begin()) return segments_.front();
   return *(it - 1);
+}
+
+void HandheldMotion::impact_ringing(const Segment& seg, double t, double& v, double& dv) const {
+  v = dv = 0.0;
+  const double u = t - seg.t0, up = p_.impact_rise_s;
+  if (u <= 0 || u > 12 * up ||
+      (seg.impact_shift.squaredNorm() == 0 && seg.impact_axis.squaredNorm() == 0))
+    return;  // past 12 rise times the envelope is below 1e-5 of its peak
+  const double x = u / up, w = 2 * kPi * p_.impact_hz;
+  const double env = x * x * std::exp(2 * (1 - x));
+  const double denv = (2 * x - 2 * x * x) * std::exp(2 * (1 - x)) / up;
+  v = env * std::sin(w * u);
+  dv = denv * std::sin(w * u) + env * w * std::cos(w * u);
 }
 
 bool HandheldMotion::in_gesture(double t) const {
@@ -171,6 +190,12 @@ RotState HandheldMotion::rotation(double t) const {
       dtheta[k] += p_.hand_tremor_rad * (denv * std::sin(ph) + env * w * std::cos(ph));
     }
   }
+  if (seg.from == seg.to && seg.impact_axis.squaredNorm() > 0) {
+    double v, dv;
+    impact_ringing(seg, t, v, dv);
+    theta += seg.impact_axis * v;
+    dtheta += seg.impact_axis * dv;
+  }
   for (std::size_t i = 0; i < p_.tremor.size(); ++i) {
     const TremorEpisode& e = p_.tremor[i];
     double env, denv;
@@ -200,6 +225,10 @@ Vec3 HandheldMotion::position(double t) const {
     const double sn = std::sin(kPi * u);
     p += min_jerk(u).s * (poses_[static_cast<std::size_t>(seg.to)].p - p) +
          sn * sn * sn * seg.wobble_shift;
+  } else if (seg.impact_shift.squaredNorm() > 0) {
+    double v, dv;
+    impact_ringing(seg, t, v, dv);
+    p += seg.impact_shift * v;
   }
   for (std::size_t i = 0; i < p_.tremor.size(); ++i) {
     const TremorEpisode& e = p_.tremor[i];

@@ -153,7 +153,7 @@ class Reader {
     keys(j, where,
          {"rest_positions", "initial_rest_s", "rest_s", "gesture_s", "max_rate_dps",
           "sudden_fraction", "sudden_s", "sudden_max_rate_dps", "max_tilt_deg", "workspace_m",
-          "wobble_deg", "hand_tremor_deg", "tremor"});
+          "wobble_deg", "hand_tremor_deg", "impact_m_s2", "impact_deg", "impact_hz", "tremor"});
     if (j.contains("rest_positions")) {
       const json& v = j.at("rest_positions");
       if (!v.is_number_integer() || v.get<long long>() < 2 || v.get<long long>() > 1000)
@@ -173,6 +173,9 @@ class Reader {
     number(j, where, "workspace_m", p.workspace_m, 0, 100);
     number(j, where, "wobble_deg", p.wobble_rad, 0, 90, kDeg);
     number(j, where, "hand_tremor_deg", p.hand_tremor_rad, 0, 10, kDeg);
+    number(j, where, "impact_m_s2", p.impact_acc_m_s2, 0, 1000);
+    number(j, where, "impact_deg", p.impact_angle_rad, 0, 10, kDeg);
+    number(j, where, "impact_hz", p.impact_hz, 5, 500);
     if (j.contains("tremor")) {
       const json& a = j.at("tremor");
       const std::string w = path(where, "tremor");
@@ -230,6 +233,7 @@ ScenarioConfig default_config(const std::string& name) {
   if (name == "sudden") {
     c.handheld.sudden_fraction = 0.7;
     c.handheld.rest_s = {0.8, 2.0};
+    c.handheld.impact_acc_m_s2 = 50.0;  // a landing of ~5-10 g, a platform set down hard
   } else if (name == "tremor") {
     c.handheld.rest_s = {2.0, 4.0};
     c.auto_tremor = true;

@@ -38,7 +38,15 @@ struct HandheldParams {
   Vec3 centre_m = Vec3(0, 0, 1.0);      // a table-height workspace
   double wobble_rad = 0.15;             // off-axis curvature of gestures
   double hand_tremor_rad = 0.002;       // physiological tremor while hand-held (~9 Hz)
-  std::vector<TremorEpisode> tremor;    // pathological tremor episodes
+  // A sudden gesture ends with the platform set down hard: a short ringing
+  // (tens of ms, tens of Hz) of position and orientation, what a 1 kHz
+  // accelerometer resolves and a 100 Hz one aliases (Figure 8). Peak specific
+  // force of the ringing; 0 turns impacts off.
+  double impact_acc_m_s2 = 0.0;
+  double impact_angle_rad = 0.005;    // peak angle of the rotational ringing
+  double impact_hz = 60.0;            // ringing frequency
+  double impact_rise_s = 0.004;       // time to the ringing's peak envelope
+  std::vector<TremorEpisode> tremor;  // pathological tremor episodes
 };
 
 /// Gestures between rest positions, scheduled at construction from `seed`
@@ -61,6 +69,10 @@ class HandheldMotion : public BodyMotion {
     Vec3 r = Vec3::Zero();  // rotation vector from q_from to q_to, body frame
     Vec3 wobble_axis = Vec3::Zero();
     Vec3 wobble_shift = Vec3::Zero();  // m, translation bump
+    // On a rest that follows a sudden gesture: the landing's ringing,
+    // position amplitude (m, per axis) and rotation axis times angle (rad).
+    Vec3 impact_shift = Vec3::Zero();
+    Vec3 impact_axis = Vec3::Zero();
   };
   const std::vector<Segment>& schedule() const { return segments_; }
   const std::vector<Pose>& poses() const { return poses_; }
@@ -71,6 +83,10 @@ class HandheldMotion : public BodyMotion {
 
  private:
   const Segment& segment_at(double t) const;
+  /// The landing ringing on rest `seg` at time t: envelope w(u) sin(2 pi f u)
+  /// with w(u) = (u/u_p)^2 exp(2 (1 - u/u_p)), u = t - seg.t0, and its rate.
+  /// w(0) = w'(0) = 0, so position, velocity and acceleration stay continuous.
+  void impact_ringing(const Segment& seg, double t, double& v, double& dv) const;
 
   HandheldParams p_;
   std::vector<Pose> poses_;
