@@ -23,3 +23,8 @@ target_link_libraries(mimu
   PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
   PRIVATE ${HDF5_C_LIBRARIES} mimu_warnings)
 target_compile_definitions(mimu PRIVATE ${HDF5_C_DEFINITIONS})
+# MQTT for publishing hub streams and `mimu collect` (Debian libmosquitto-dev).
+find_library(MOSQUITTO_LIBRARY mosquitto REQUIRED)
+find_path(MOSQUITTO_INCLUDE_DIR mosquitto.h REQUIRED)
+target_include_directories(mimu PRIVATE ${MOSQUITTO_INCLUDE_DIR})
+target_link_libraries(mimu PRIVATE ${MOSQUITTO_LIBRARY})

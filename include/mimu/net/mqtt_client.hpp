@@ -1,0 +1,92 @@
+// A small RAII client over libmosquitto (Debian libmosquitto-dev): connect
+// to a broker, publish, subscribe with a callback. The network runs on
+// libmosquitto's own thread; subscriptions are renewed on every (re)connect.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+struct mosquitto;
+struct mosquitto_message;
+
+namespace mimu::net {
+
+struct BrokerAddress {
+  std::string host = "127.0.0.1";
+  int port = 1883;
+  /// "HOST:PORT", "HOST" (port 1883) or ":PORT"; an error names what is wrong.
+  static BrokerAddress parse(const std::string& text);
+  std::string to_string() const;
+};
+
+class MqttError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class MqttClient {
+ public:
+  using MessageHandler =
+      std::function<void(const std::string& topic, std::span<const std::uint8_t> payload)>;
+
+  /// Connects and waits for the broker's acknowledgement; throws MqttError
+  /// naming the broker when it cannot.
+  MqttClient(std::string client_id, BrokerAddress broker,
+             std::chrono::milliseconds connect_timeout = std::chrono::milliseconds(5000));
+  ~MqttClient();
+  MqttClient(const MqttClient&) = delete;
+  MqttClient& operator=(const MqttClient&) = delete;
+
+  void publish(const std::string& topic, std::span<const std::uint8_t> payload, int qos,
+               bool retain = false);
+  /// Subscribes now and after every reconnect; `handler` runs on the network thread.
+  void subscribe(const std::string& pattern, int qos, MessageHandler handler);
+  /// Waits until every QoS 1 message published so far is acknowledged.
+  bool wait_acknowledged(std::chrono::milliseconds timeout);
+
+  std::uint64_t published() const;
+  std::uint64_t acknowledged() const;
+  const BrokerAddress& broker() const { return broker_; }
+
+ private:
+  static void on_connect(mosquitto*, void* self, int rc);
+  static void on_publish(mosquitto*, void* self, int mid);
+  static void on_message(mosquitto*, void* self, const mosquitto_message* msg);
+
+  std::string client_id_;
+  BrokerAddress broker_;
+  mosquitto* mosq_ = nullptr;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  bool connected_ = false;
+  int connect_rc_ = -1;
+  std::uint64_t published_ = 0, acknowledged_ = 0;
+  std::vector<std::pair<std::string, int>> subscriptions_;
+  std::vector<MessageHandler> handlers_;  // parallel to subscriptions_
+};
+
+/// A mosquitto broker started for tests and benchmarks on 127.0.0.1 and a
+/// free port, stopped (SIGTERM) on destruction.
+class LocalBroker {
+ public:
+  explicit LocalBroker(const std::string& executable = "/usr/sbin/mosquitto");
+  ~LocalBroker();
+  LocalBroker(const LocalBroker&) = delete;
+  LocalBroker& operator=(const LocalBroker&) = delete;
+  BrokerAddress address() const { return {"127.0.0.1", port_}; }
+
+ private:
+  int pid_ = -1;
+  int port_ = 0;
+  std::string config_path_;
+};
+
+}  // namespace mimu::net

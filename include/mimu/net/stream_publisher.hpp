@@ -1,0 +1,50 @@
+// Publishes one hub's frames to an MQTT broker (topic layout in docs/mqtt.md):
+//   mimu/v1/<hub>/info         JSON, retained: nodes, rate, layout version
+//   mimu/v1/<hub>/orientation  binary batches (stream_payload.hpp), QoS 1
+// Frames are batched (default 10 per message: 100 messages/s at 1 kHz) so a
+// broker carries 20 hubs x 1 kHz easily; the batch is sent when full, when
+// the rate or node count changes, and on flush().
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mimu/net/mqtt_client.hpp"
+#include "mimu/net/stream_payload.hpp"
+
+namespace mimu::net {
+
+std::string info_topic(const std::string& hub_id);
+std::string orientation_topic(const std::string& hub_id);
+/// A hub id is one topic level: letters, digits, '-', '_' and '.', 1-64 chars.
+void check_hub_id(const std::string& hub_id);
+
+struct PublisherOptions {
+  std::string hub_id = "hub";
+  BrokerAddress broker;
+  std::vector<std::string> node_names;
+  std::size_t frames_per_message = 10;
+  int qos = 1;
+};
+
+class StreamPublisher {
+ public:
+  explicit StreamPublisher(PublisherOptions options);
+  void publish(const StreamFrame& frame, float rate_hz);
+  void flush();
+  /// Waits for the broker to acknowledge everything sent (QoS 1).
+  bool wait_acknowledged(std::chrono::milliseconds timeout);
+  std::uint64_t frames_published() const { return frames_; }
+  std::uint64_t messages_published() const { return seq_; }
+
+ private:
+  PublisherOptions opt_;
+  std::unique_ptr<MqttClient> client_;
+  StreamBatch batch_;
+  std::uint32_t seq_ = 0;
+  std::uint64_t frames_ = 0;
+};
+
+}  // namespace mimu::net

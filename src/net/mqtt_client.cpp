@@ -1,0 +1,247 @@
+#include "mimu/net/mqtt_client.hpp"
+
+#include <arpa/inet.h>
+#include <fmt/format.h>
+#include <mosquitto.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <charconv>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+namespace mimu::net {
+namespace {
+
+void init_library() {
+  // mosquitto_lib_init is not thread-safe and must run once per process.
+  static std::once_flag once;
+  std::call_once(once, [] { mosquitto_lib_init(); });
+}
+
+int free_local_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) throw MqttError("local broker: cannot create a socket to find a free port");
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t len = sizeof(a);
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
+    ::close(fd);
+    throw MqttError("local broker: cannot bind a loopback socket to find a free port");
+  }
+  const int port = ntohs(a.sin_port);
+  ::close(fd);
+  return port;
+}
+
+bool port_open(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return false;
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+  ::close(fd);
+  return ok;
+}
+
+}  // namespace
+
+BrokerAddress BrokerAddress::parse(const std::string& text) {
+  BrokerAddress b;
+  const auto colon = text.rfind(':');
+  if (colon == std::string::npos) {
+    if (text.empty()) throw MqttError("broker address is empty (expected HOST[:PORT])");
+    b.host = text;
+    return b;
+  }
+  if (colon > 0) b.host = text.substr(0, colon);
+  const std::string p = text.substr(colon + 1);
+  int port = 0;
+  const auto r = std::from_chars(p.data(), p.data() + p.size(), port);
+  if (r.ec != std::errc() || r.ptr != p.data() + p.size() || port < 1 || port > 65535)
+    throw MqttError(
+        fmt::format("broker address '{}': port '{}' is not a number from 1 to 65535", text, p));
+  b.port = port;
+  return b;
+}
+
+std::string BrokerAddress::to_string() const {
+  return fmt::format("{}:{}", host, port);
+}
+
+MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
+                       std::chrono::milliseconds connect_timeout)
+    : client_id_(std::move(client_id)), broker_(std::move(broker)) {
+  init_library();
+  mosq_ = mosquitto_new(client_id_.c_str(), true, this);
+  if (!mosq_) throw MqttError(fmt::format("MQTT client '{}': cannot create a client", client_id_));
+  mosquitto_connect_callback_set(mosq_, &MqttClient::on_connect);
+  mosquitto_publish_callback_set(mosq_, &MqttClient::on_publish);
+  mosquitto_message_callback_set(mosq_, &MqttClient::on_message);
+  // A 1 kHz stream batched per 10 ms keeps ~100 QoS 1 messages per second in
+  // flight per hub; libmosquitto's default window of 20 would throttle bursts.
+  mosquitto_max_inflight_messages_set(mosq_, 1000);
+  int rc = mosquitto_connect_async(mosq_, broker_.host.c_str(), broker_.port, 30);
+  if (rc == MOSQ_ERR_SUCCESS) rc = mosquitto_loop_start(mosq_);
+  if (rc != MOSQ_ERR_SUCCESS) {
+    mosquitto_destroy(mosq_);
+    throw MqttError(fmt::format("MQTT broker {}: cannot connect ({})", broker_.to_string(),
+                                mosquitto_strerror(rc)));
+  }
+  std::unique_lock lock(mutex_);
+  if (!cv_.wait_for(lock, connect_timeout, [&] { return connected_ || connect_rc_ > 0; }) ||
+      !connected_) {
+    const int crc = connect_rc_;
+    lock.unlock();
+    mosquitto_disconnect(mosq_);
+    mosquitto_loop_stop(mosq_, true);
+    mosquitto_destroy(mosq_);
+    throw MqttError(
+        fmt::format("MQTT broker {}: no connection within {} ms{}", broker_.to_string(),
+                    connect_timeout.count(),
+                    crc > 0 ? fmt::format(" ({})", mosquitto_connack_string(crc)) : std::string()));
+  }
+}
+
+MqttClient::~MqttClient() {
+  mosquitto_disconnect(mosq_);
+  mosquitto_loop_stop(mosq_, false);
+  mosquitto_destroy(mosq_);
+}
+
+void MqttClient::on_connect(mosquitto* m, void* self, int rc) {
+  auto* c = static_cast<MqttClient*>(self);
+  std::lock_guard lock(c->mutex_);
+  c->connect_rc_ = rc;
+  c->connected_ = rc == 0;
+  if (rc == 0)
+    for (const auto& [pattern, qos] : c->subscriptions_)
+      mosquitto_subscribe(m, nullptr, pattern.c_str(), qos);
+  c->cv_.notify_all();
+}
+
+void MqttClient::on_publish(mosquitto*, void* self, int) {
+  auto* c = static_cast<MqttClient*>(self);
+  std::lock_guard lock(c->mutex_);
+  ++c->acknowledged_;
+  c->cv_.notify_all();
+}
+
+void MqttClient::on_message(mosquitto*, void* self, const mosquitto_message* msg) {
+  auto* c = static_cast<MqttClient*>(self);
+  const std::span<const std::uint8_t> payload(static_cast<const std::uint8_t*>(msg->payload),
+                                              static_cast<std::size_t>(msg->payloadlen));
+  std::vector<MessageHandler> handlers;
+  std::vector<std::string> patterns;
+  {
+    std::lock_guard lock(c->mutex_);
+    handlers = c->handlers_;
+    for (const auto& s : c->subscriptions_) patterns.push_back(s.first);
+  }
+  for (std::size_t i = 0; i < handlers.size(); ++i) {
+    bool match = false;
+    mosquitto_topic_matches_sub(patterns[i].c_str(), msg->topic, &match);
+    if (match) handlers[i](msg->topic, payload);
+  }
+}
+
+void MqttClient::publish(const std::string& topic, std::span<const std::uint8_t> payload, int qos,
+                         bool retain) {
+  const int rc = mosquitto_publish(mosq_, nullptr, topic.c_str(), static_cast<int>(payload.size()),
+                                   payload.data(), qos, retain);
+  if (rc != MOSQ_ERR_SUCCESS)
+    throw MqttError(fmt::format("MQTT broker {}: publish to '{}' failed ({})", broker_.to_string(),
+                                topic, mosquitto_strerror(rc)));
+  // QoS 0 messages get the publish callback too, once written to the socket.
+  std::lock_guard lock(mutex_);
+  ++published_;
+}
+
+void MqttClient::subscribe(const std::string& pattern, int qos, MessageHandler handler) {
+  bool valid = mosquitto_sub_topic_check(pattern.c_str()) == MOSQ_ERR_SUCCESS;
+  if (!valid)
+    throw MqttError(fmt::format("MQTT subscription '{}' is not a valid topic filter", pattern));
+  {
+    std::lock_guard lock(mutex_);
+    subscriptions_.emplace_back(pattern, qos);
+    handlers_.push_back(std::move(handler));
+  }
+  const int rc = mosquitto_subscribe(mosq_, nullptr, pattern.c_str(), qos);
+  if (rc != MOSQ_ERR_SUCCESS)
+    throw MqttError(fmt::format("MQTT broker {}: subscribe to '{}' failed ({})",
+                                broker_.to_string(), pattern, mosquitto_strerror(rc)));
+}
+
+bool MqttClient::wait_acknowledged(std::chrono::milliseconds timeout) {
+  std::unique_lock lock(mutex_);
+  return cv_.wait_for(lock, timeout, [&] { return acknowledged_ >= published_; });
+}
+
+std::uint64_t MqttClient::published() const {
+  std::lock_guard lock(mutex_);
+  return published_;
+}
+
+std::uint64_t MqttClient::acknowledged() const {
+  std::lock_guard lock(mutex_);
+  return acknowledged_;
+}
+
+LocalBroker::LocalBroker(const std::string& executable) {
+  if (!std::filesystem::exists(executable))
+    throw MqttError(
+        fmt::format("local broker: {} not found (Debian package mosquitto)", executable));
+  port_ = free_local_port();
+  config_path_ = (std::filesystem::temp_directory_path() /
+                  fmt::format("mimu-mosquitto-{}-{}.conf", ::getpid(), port_))
+                     .string();
+  {
+    std::ofstream conf(config_path_);
+    conf << "listener " << port_ << " 127.0.0.1\nallow_anonymous true\npersistence false\n"
+         << "max_queued_messages 100000\nmax_inflight_messages 1000\nlog_dest none\n";
+  }
+  pid_ = ::fork();
+  if (pid_ < 0) throw MqttError("local broker: fork failed");
+  if (pid_ == 0) {
+    ::execl(executable.c_str(), executable.c_str(), "-c", config_path_.c_str(),
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  for (int i = 0; i < 500; ++i) {  // up to 5 s for the broker to listen
+    if (port_open(port_)) return;
+    int status = 0;
+    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+      pid_ = -1;
+      throw MqttError(
+          fmt::format("local broker: {} exited at start (status {})", executable, status));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ::kill(pid_, SIGKILL);
+  ::waitpid(pid_, nullptr, 0);
+  pid_ = -1;
+  throw MqttError(
+      fmt::format("local broker: {} did not listen on port {} within 5 s", executable, port_));
+}
+
+LocalBroker::~LocalBroker() {
+  if (pid_ > 0) {
+    ::kill(pid_, SIGTERM);
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+  }
+  std::error_code ec;
+  std::filesystem::remove(config_path_, ec);
+}
+
+}  // namespace mimu::net

@@ -1,0 +1,76 @@
+#include "mimu/net/time_merger.hpp"
+
+#include <algorithm>
+#include <limits>
+
+namespace mimu::net {
+
+void TimeMerger::push(const std::string& hub, const StreamBatch& batch, std::int64_t arrival_ns) {
+  auto [it, inserted] = index_.try_emplace(hub, hubs_.size());
+  if (inserted) {
+    hubs_.emplace_back();
+    hubs_.back().stats.hub = hub;
+  }
+  HubState& h = hubs_[it->second];
+  ++h.stats.batches;
+  h.last_arrival_ns = arrival_ns;
+  for (const StreamFrame& f : batch.frames) {
+    if (!h.any) {
+      h.stats.first_tick = f.tick;
+    } else if (f.tick <= h.stats.last_tick) {
+      ++h.stats.out_of_order;
+    } else {
+      h.stats.lost += f.tick - h.stats.last_tick - 1;
+    }
+    if (!h.any || f.tick > h.stats.last_tick) {
+      h.stats.last_tick = f.tick;
+      h.stats.last_time_ns = f.time_ns;
+    }
+    h.any = true;
+    ++h.stats.frames;
+    pending_.emplace(f.time_ns,
+                     Pending{it->second, arrival_ns, MergedFrame{hub, batch.rate_hz, f}});
+  }
+}
+
+void TimeMerger::release(std::multimap<std::int64_t, Pending>::iterator it,
+                         std::vector<MergedFrame>& out) {
+  if (released_any_ && it->first < last_released_ns_) ++released_late_;
+  last_released_ns_ = std::max(last_released_ns_, it->first);
+  released_any_ = true;
+  out.push_back(std::move(it->second.frame));
+}
+
+void TimeMerger::drain(std::int64_t now_ns, std::vector<MergedFrame>& out) {
+  // The watermark: the oldest newest-frame among hubs heard from recently.
+  std::int64_t watermark = std::numeric_limits<std::int64_t>::max();
+  bool any_live = false;
+  for (const HubState& h : hubs_) {
+    if (!h.any || now_ns - h.last_arrival_ns > max_wait_ns_) continue;
+    watermark = std::min(watermark, h.stats.last_time_ns);
+    any_live = true;
+  }
+  while (!pending_.empty()) {
+    auto it = pending_.begin();
+    const bool safe = any_live && it->first <= watermark;
+    const bool waited = now_ns - it->second.arrival_ns > max_wait_ns_;
+    if (!safe && !waited) break;
+    release(it, out);
+    pending_.erase(it);
+  }
+}
+
+void TimeMerger::drain_all(std::vector<MergedFrame>& out) {
+  while (!pending_.empty()) {
+    release(pending_.begin(), out);
+    pending_.erase(pending_.begin());
+  }
+}
+
+std::vector<HubStats> TimeMerger::stats() const {
+  std::vector<HubStats> s;
+  for (const HubState& h : hubs_) s.push_back(h.stats);
+  return s;
+}
+
+}  // namespace mimu::net

@@ -1,0 +1,219 @@
+// Many hubs through a broker (issue 7): the stream payload, the merge by
+// time, and publishers and `mimu collect`'s collector through a real
+// mosquitto started on loopback.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "mimu/net/collector.hpp"
+#include "mimu/net/mqtt_client.hpp"
+#include "mimu/net/stream_payload.hpp"
+#include "mimu/net/stream_publisher.hpp"
+#include "mimu/net/time_merger.hpp"
+
+namespace {
+
+using namespace mimu::net;
+using namespace std::chrono_literals;
+
+StreamFrame frame(std::uint64_t tick, std::int64_t time_ns, std::size_t nodes) {
+  StreamFrame f;
+  f.tick = tick;
+  f.time_ns = time_ns;
+  for (std::size_t i = 0; i < nodes; ++i) {
+    StreamNode s;
+    s.counter = static_cast<std::uint16_t>(tick * 3 + i);
+    s.status = static_cast<std::uint8_t>(i % 4);
+    s.flags = static_cast<std::uint32_t>(0x10 + i);
+    s.device_time_ns = time_ns + static_cast<std::int64_t>(i) * 1000;
+    s.quat = {0.5f, 0.5f, -0.5f, static_cast<float>(i) * 0.1f};
+    f.nodes.push_back(s);
+  }
+  return f;
+}
+
+StreamBatch batch(std::uint32_t seq, std::uint64_t first_tick, std::size_t frames,
+                  std::int64_t t0_ns, std::int64_t step_ns, std::size_t nodes = 7) {
+  StreamBatch b;
+  b.seq = seq;
+  b.rate_hz = 1000.0f;
+  for (std::size_t k = 0; k < frames; ++k)
+    b.frames.push_back(
+        frame(first_tick + k, t0_ns + static_cast<std::int64_t>(k) * step_ns, nodes));
+  return b;
+}
+
+TEST(StreamPayload, RoundTripKeepsEveryField) {
+  const StreamBatch b = batch(42, 1000, 10, 123456789, 1000000);
+  const auto bytes = encode_batch(b);
+  EXPECT_EQ(bytes.size(), kStreamHeaderSize + 10 * (kStreamFrameHeaderSize + 7 * kStreamNodeSize));
+  EXPECT_EQ(decode_batch(bytes), b);
+}
+
+TEST(StreamPayload, MalformedMessagesAreRefusedWithTheReason) {
+  auto bytes = encode_batch(batch(1, 0, 3, 0, 1000000, 2));
+  auto expect_error = [](std::vector<std::uint8_t> b, const std::string& what) {
+    try {
+      decode_batch(b);
+      ADD_FAILURE() << "accepted a message with " << what;
+    } catch (const PayloadError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  expect_error({bytes.begin(), bytes.begin() + 10}, "shorter than");
+  auto bad_magic = bytes;
+  bad_magic[0] = 'X';
+  expect_error(bad_magic, "magic");
+  auto bad_version = bytes;
+  bad_version[4] = 9;
+  expect_error(bad_version, "version 9");
+  auto truncated = bytes;
+  truncated.pop_back();
+  expect_error(truncated, "need");
+  auto zero_frames = bytes;
+  zero_frames[6] = zero_frames[7] = 0;
+  expect_error(zero_frames, "frame count 0");
+  // Every shorter prefix is refused, none crashes.
+  for (std::size_t n = 0; n < bytes.size(); ++n)
+    EXPECT_THROW(decode_batch({bytes.data(), n}), PayloadError) << n;
+}
+
+TEST(TimeMerger, InterleavesHubsByTimeAndCountsLosses) {
+  TimeMerger m(200ms);
+  const std::int64_t ms = 1000000;
+  // Hub a at 0, 1, 2 ... ms; hub b half a millisecond later; b's batch with
+  // ticks 10-19 is lost on the way.
+  m.push("a", batch(0, 0, 10, 0, ms), 0);
+  m.push("b", batch(0, 0, 10, ms / 2, ms), 0);
+  m.push("a", batch(1, 10, 10, 10 * ms, ms), 1);
+  m.push("b", batch(2, 20, 10, 20 * ms + ms / 2, ms), 1);
+  m.push("a", batch(2, 20, 10, 20 * ms, ms), 2);
+  std::vector<MergedFrame> out;
+  m.drain(3, out);
+  // Released: everything up to the older newest frame (a's 29 ms).
+  ASSERT_FALSE(out.empty());
+  for (std::size_t i = 1; i < out.size(); ++i)
+    EXPECT_LE(out[i - 1].frame.time_ns, out[i].frame.time_ns);
+  EXPECT_EQ(out.back().frame.time_ns, 29 * ms);
+  EXPECT_EQ(out.size(), 30u + 20u - 1u);  // b's 29.5 ms frame waits for a
+  const auto s = m.stats();
+  ASSERT_EQ(s.size(), 2u);
+  EXPECT_EQ(s[0].lost, 0u);
+  EXPECT_EQ(s[1].lost, 10u);
+  EXPECT_EQ(m.released_late(), 0u);
+}
+
+TEST(TimeMerger, ASilentHubDelaysTheStreamByAtMostMaxWait) {
+  TimeMerger m(std::chrono::nanoseconds(50));
+  m.push("a", batch(0, 0, 5, 0, 10), 0);
+  m.push("b", batch(0, 0, 5, 5, 10), 0);
+  m.push("a", batch(1, 5, 5, 50, 10), 100);  // b has fallen silent
+  std::vector<MergedFrame> out;
+  m.drain(120, out);  // b is no longer live: a's frames are safe
+  EXPECT_EQ(out.size(), 15u);
+  m.push("a", batch(2, 10, 5, 100, 10), 130);
+  out.clear();
+  m.drain(140, out);
+  EXPECT_EQ(out.size(), 5u);
+}
+
+TEST(MqttBroker, TwoHubsPublishThroughMosquittoAndTheCollectorLosesNothing) {
+  LocalBroker broker;
+  const auto csv = std::filesystem::temp_directory_path() / "mimu_collect_test.csv";
+  CollectorOptions co;
+  co.broker = broker.address();
+  co.output_csv = csv.string();
+  co.max_wait = 500ms;
+  Collector collector(co);
+
+  const std::size_t frames = 3000, nodes = 7;
+  auto run_hub = [&](const std::string& id, std::int64_t offset_ns) {
+    PublisherOptions po;
+    po.hub_id = id;
+    po.broker = broker.address();
+    for (std::size_t i = 0; i < nodes; ++i) po.node_names.push_back(fmt::format("node{}", i));
+    StreamPublisher pub(po);
+    for (std::size_t k = 0; k < frames; ++k) {
+      pub.publish(frame(k, static_cast<std::int64_t>(k) * 1000000 + offset_ns, nodes), 1000.0f);
+      if (k % 100 == 99) std::this_thread::sleep_for(1ms);  // paced like a 1 kHz chain
+    }
+    EXPECT_TRUE(pub.wait_acknowledged(10s)) << id;
+    EXPECT_EQ(pub.messages_published(), frames / 10);
+  };
+  std::thread upper(run_hub, "upper", 0), lower(run_hub, "lower", 400000);
+  upper.join();
+  lower.join();
+  // A message that is not a batch is counted, and the stream goes on.
+  {
+    MqttClient garbage("garbage", broker.address());
+    const std::vector<std::uint8_t> junk{1, 2, 3};
+    garbage.publish(orientation_topic("upper"), junk, 1);
+    EXPECT_TRUE(garbage.wait_acknowledged(5s));
+  }
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  for (;;) {
+    const auto st = collector.status();
+    std::uint64_t got = 0;
+    for (const auto& h : st.hubs) got += h.frames;
+    if ((got == 2 * frames && st.bad_messages == 1) || std::chrono::steady_clock::now() > deadline)
+      break;
+    std::this_thread::sleep_for(20ms);
+  }
+  collector.stop();
+  const auto st = collector.status();
+  ASSERT_EQ(st.hubs.size(), 2u);
+  for (const auto& h : st.hubs) {
+    EXPECT_EQ(h.frames, frames) << h.hub;
+    EXPECT_EQ(h.lost, 0u) << h.hub;
+    EXPECT_EQ(h.out_of_order, 0u) << h.hub;
+    EXPECT_EQ(h.first_tick, 0u);
+    EXPECT_EQ(h.last_tick, frames - 1);
+  }
+  EXPECT_EQ(st.bad_messages, 1u);
+  EXPECT_NE(st.last_error.find("shorter than"), std::string::npos) << st.last_error;
+  EXPECT_EQ(st.released_late, 0u);
+  EXPECT_EQ(st.rows_written, 2 * frames * nodes);
+  ASSERT_EQ(st.infos.size(), 2u);
+  EXPECT_EQ(st.infos.at("lower").at("nodes").size(), nodes);
+
+  // The recording is in time order, both hubs interleaved, every row there.
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "time_ns,hub,tick,node,counter,status,flags,device_time_ns,qw,qx,qy,qz");
+  long long last_t = -1;
+  std::size_t rows = 0, upper_rows = 0;
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::string t, hub;
+    std::getline(ss, t, ',');
+    std::getline(ss, hub, ',');
+    const long long tn = std::stoll(t);
+    EXPECT_GE(tn, last_t);
+    last_t = tn;
+    ++rows;
+    upper_rows += hub == "upper" ? 1 : 0;
+  }
+  EXPECT_EQ(rows, 2 * frames * nodes);
+  EXPECT_EQ(upper_rows, frames * nodes);
+  std::filesystem::remove(csv);
+}
+
+TEST(MqttBroker, AnUnreachableBrokerIsAClearError) {
+  try {
+    MqttClient c("x", BrokerAddress{"127.0.0.1", 1}, 300ms);
+    FAIL() << "connected to port 1";
+  } catch (const MqttError& e) {
+    EXPECT_NE(std::string(e.what()).find("127.0.0.1:1"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(BrokerAddress::parse("host:99999"), MqttError);
+  EXPECT_EQ(BrokerAddress::parse("example:1884").port, 1884);
+  EXPECT_THROW(check_hub_id("a/b"), MqttError);
+}
+
+}  // namespace
