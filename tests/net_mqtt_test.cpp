@@ -7,9 +7,11 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <thread>
 
+#include "mimu/net/clock_sync.hpp"
 #include "mimu/net/collector.hpp"
 #include "mimu/net/mqtt_client.hpp"
 #include "mimu/net/stream_payload.hpp"
@@ -129,6 +131,7 @@ TEST(MqttBroker, TwoHubsPublishThroughMosquittoAndTheCollectorLosesNothing) {
   co.broker = broker.address();
   co.output_csv = csv.string();
   co.max_wait = 500ms;
+  co.hubs = {"upper", "lower"};  // expected: the merge waits for both from the start
   Collector collector(co);
 
   const std::size_t frames = 3000, nodes = 7;
@@ -214,6 +217,58 @@ TEST(MqttBroker, AnUnreachableBrokerIsAClearError) {
   EXPECT_THROW(BrokerAddress::parse("host:99999"), MqttError);
   EXPECT_EQ(BrokerAddress::parse("example:1884").port, 1884);
   EXPECT_THROW(check_hub_id("a/b"), MqttError);
+}
+
+}  // namespace
+
+namespace {
+
+using namespace mimu::net;
+using namespace std::chrono_literals;
+
+TEST(ClockSync, FitsOffsetAndDriftThroughTheFastestExchanges) {
+  // Master = local + 3 s + 100 ppm; delays of 50 us plus exponential jitter
+  // (mean 300 us) on each way, independently: asymmetric in most exchanges.
+  std::mt19937_64 rng(7);
+  std::exponential_distribution<double> jitter(1.0 / 300e3);
+  ClockSync sync(128);
+  const double offset = 3e9, drift = 100e-6;
+  for (int i = 0; i < 200; ++i) {
+    const double t1 = 1e9 + i * 50e6;  // local, every 50 ms
+    const double up = 50e3 + jitter(rng), down = 50e3 + jitter(rng);
+    const double t2 = (t1 + up) + offset + drift * (t1 + up);
+    const double t3 = t1 + up + down;
+    sync.add({static_cast<std::int64_t>(t1), static_cast<std::int64_t>(t2),
+              static_cast<std::int64_t>(t3)});
+  }
+  const double t = 1e9 + 200 * 50e6;
+  const double truth = t + offset + drift * t;
+  EXPECT_NEAR(static_cast<double>(sync.to_master(static_cast<std::int64_t>(t))), truth, 100e3);
+  EXPECT_NEAR(sync.drift_ppm(), 100.0, 20.0);
+}
+
+TEST(ClockSync, AFollowerHubTracksADriftingMasterThroughTheBrokerWithin1ms) {
+  LocalBroker broker;
+  const SimulatedClock master_clock(1.5, 40.0), follower_clock(-2.5, -80.0);
+  SyncMaster master(broker.address(), "upper", master_clock.fn());
+  SyncFollower follower(broker.address(), "lower", "upper", follower_clock.fn(), 20ms);
+  ASSERT_TRUE(follower.wait_ready(5s));
+  std::this_thread::sleep_for(1s);
+  double worst = 0;
+  for (int i = 0; i < 50; ++i) {
+    const std::int64_t real = real_now_ns();
+    const double err =
+        static_cast<double>(follower.to_master(follower_clock.at(real)) - master_clock.at(real));
+    worst = std::max(worst, std::abs(err));
+    std::this_thread::sleep_for(20ms);
+  }
+  const ClockSync e = follower.estimate();
+  std::printf(
+      "sync: worst error %.1f us over 1 s, estimated drift %.1f ppm (true %.1f), best round trip "
+      "%.1f us\n",
+      worst * 1e-3, e.drift_ppm(), 40.0 - (-80.0),
+      static_cast<double>(e.best_round_trip_ns()) * 1e-3);
+  EXPECT_LT(worst, 1e6);  // the goal: below 1 ms
 }
 
 }  // namespace

@@ -10,9 +10,11 @@
 #include <csignal>
 #include <memory>
 #include <mutex>
+#include <random>
 #include <thread>
 
 #include "commands.hpp"
+#include "mimu/net/clock_sync.hpp"
 #include "mimu/net/collector.hpp"
 #include "mimu/net/stream_publisher.hpp"
 
@@ -35,6 +37,16 @@ struct CollectArgs {
   int bench_hubs = 0, bench_nodes = 7;
   double bench_rate = 1000;
   bool json = false;
+  bool bench_sync = false;
+};
+
+// Per simulated hub: its clock, and for followers the sync to hub00 and the
+// sync errors of the frames it stamped (stamp - master's true reading).
+struct BenchHub {
+  std::string id;
+  net::SimulatedClock clock{0, 0};
+  std::unique_ptr<net::SyncFollower> follower;
+  std::vector<double> sync_error_us;
 };
 
 std::int64_t now_ns() {
@@ -42,12 +54,15 @@ std::int64_t now_ns() {
       .count();
 }
 
-// One simulated hub: frames at `rate` stamped with the process clock, so the
-// merged stream's lag is release time minus frame time.
-void publish_paced(const net::BrokerAddress& broker, const std::string& id, int nodes, double rate,
-                   double duration_s, std::atomic<std::uint64_t>& published) {
+// One simulated hub: frames at `rate`. Without clock sync every hub stamps
+// with the process clock, so the merged stream's lag is release time minus
+// frame time. With it, hub00 is the master and stamps with its own drifting
+// clock, the others with their estimate of it.
+void publish_paced(const net::BrokerAddress& broker, BenchHub& hub, const BenchHub* master,
+                   int nodes, double rate, double duration_s,
+                   std::atomic<std::uint64_t>& published) {
   net::PublisherOptions po;
-  po.hub_id = id;
+  po.hub_id = hub.id;
   po.broker = broker;
   for (int i = 0; i < nodes; ++i) po.node_names.push_back(fmt::format("node{}", i));
   net::StreamPublisher pub(po);
@@ -60,12 +75,20 @@ void publish_paced(const net::BrokerAddress& broker, const std::string& id, int 
     const auto due =
         start + std::chrono::duration_cast<Clock::duration>(period * static_cast<double>(k));
     if (k % po.frames_per_message == 0) std::this_thread::sleep_until(due);
-    f.tick = k;
-    f.time_ns =
+    const std::int64_t real =
         std::chrono::duration_cast<std::chrono::nanoseconds>(due.time_since_epoch()).count();
+    f.tick = k;
+    if (!master) {
+      f.time_ns = real;
+    } else if (!hub.follower) {
+      f.time_ns = hub.clock.at(real);  // the master's own clock
+    } else {
+      f.time_ns = hub.follower->to_master(hub.clock.at(real));
+      hub.sync_error_us.push_back(static_cast<double>(f.time_ns - master->clock.at(real)) * 1e-3);
+    }
     for (std::size_t i = 0; i < f.nodes.size(); ++i) {
       f.nodes[i].counter = static_cast<std::uint16_t>(k);
-      f.nodes[i].device_time_ns = f.time_ns;
+      f.nodes[i].device_time_ns = hub.clock.at(real);
     }
     pub.publish(f, static_cast<float>(rate));
     published.fetch_add(1, std::memory_order_relaxed);
@@ -99,29 +122,52 @@ void run_collect(const CollectArgs& a) {
     local = std::make_unique<net::LocalBroker>();
     broker = local->address();
   }
+  // Simulated hubs: with --bench-sync each gets a clock seconds off and up to
+  // 100 ppm fast or slow (seeded), and all but hub00 synchronise to hub00.
+  std::vector<BenchHub> hubs(static_cast<std::size_t>(a.bench_hubs));
+  std::mt19937_64 rng(20261213);
+  std::uniform_real_distribution<double> offset(-5.0, 5.0), drift(-100.0, 100.0);
+  for (std::size_t h = 0; h < hubs.size(); ++h) {
+    hubs[h].id = fmt::format("hub{:02d}", h);
+    if (a.bench_sync) hubs[h].clock = net::SimulatedClock(offset(rng), drift(rng));
+  }
   std::mutex lag_mutex;
   std::vector<double> lags_ms;
   net::CollectorOptions co;
   co.broker = broker;
   co.hubs = a.hubs;
+  if (co.hubs.empty())
+    for (const auto& h : hubs) co.hubs.push_back(h.id);  // the bench knows its hubs
   co.output_csv = a.output;
   co.max_wait = std::chrono::milliseconds(a.max_wait_ms);
   if (a.bench_hubs > 0)
     co.on_release = [&](const std::vector<net::MergedFrame>& frames) {
-      const double now = static_cast<double>(now_ns());
+      // Frame times are the master's clock with --bench-sync, else the process's.
+      const double now = static_cast<double>(a.bench_sync ? hubs.front().clock.now() : now_ns());
       std::lock_guard lock(lag_mutex);
       for (const auto& m : frames)
         lags_ms.push_back((now - static_cast<double>(m.frame.time_ns)) * 1e-6);
     };
+
+  std::unique_ptr<net::SyncMaster> sync_master;
+  if (a.bench_sync && !hubs.empty()) {
+    sync_master = std::make_unique<net::SyncMaster>(broker, hubs[0].id, hubs[0].clock.fn());
+    for (std::size_t h = 1; h < hubs.size(); ++h)
+      hubs[h].follower =
+          std::make_unique<net::SyncFollower>(broker, hubs[h].id, hubs[0].id, hubs[h].clock.fn());
+  }
+  for (auto& h : hubs)
+    if (h.follower && !h.follower->wait_ready(std::chrono::seconds(10)))
+      throw std::runtime_error(fmt::format("collect bench: {} did not synchronise", h.id));
+  // Made once the hubs are synchronised, so that it expects all of them at once.
   net::Collector collector(co);
   fmt::print(stderr, "collect: subscribed on {} ({})\n", broker.to_string(),
              a.hubs.empty() ? "all hubs" : fmt::format("{}", fmt::join(a.hubs, ", ")));
-
   std::atomic<std::uint64_t> published{0};
   std::vector<std::thread> pubs;
-  for (int h = 0; h < a.bench_hubs; ++h)
-    pubs.emplace_back(publish_paced, broker, fmt::format("hub{:02d}", h), a.bench_nodes,
-                      a.bench_rate, a.duration_s, std::ref(published));
+  for (auto& h : hubs)
+    pubs.emplace_back(publish_paced, broker, std::ref(h), a.bench_sync ? &hubs[0] : nullptr,
+                      a.bench_nodes, a.bench_rate, a.duration_s, std::ref(published));
 
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -161,6 +207,15 @@ void run_collect(const CollectArgs& a) {
                               {"merged_lag_p50_ms", percentile(lags_ms, 0.5)},
                               {"merged_lag_p99_ms", percentile(lags_ms, 0.99)},
                               {"rows_written", st.rows_written}};
+  std::vector<double> sync_abs;
+  for (const auto& h : hubs)
+    for (double e : h.sync_error_us) sync_abs.push_back(std::abs(e));
+  if (a.bench_sync) {
+    j["sync_error_p50_us"] = percentile(sync_abs, 0.5);
+    j["sync_error_p99_us"] = percentile(sync_abs, 0.99);
+    j["sync_error_max_us"] =
+        sync_abs.empty() ? 0.0 : *std::max_element(sync_abs.begin(), sync_abs.end());
+  }
   if (a.json) {
     fmt::print("{}\n", j.dump(2));
   } else {
@@ -172,6 +227,12 @@ void run_collect(const CollectArgs& a) {
         a.bench_hubs * a.bench_nodes * a.bench_rate, sent, received,
         j["frames_lost"].get<std::uint64_t>(), st.released_late, percentile(lags_ms, 0.5),
         percentile(lags_ms, 0.99));
+    if (a.bench_sync)
+      fmt::print(
+          "  clock sync to hub00 (clocks +-5 s, +-100 ppm): frame time error p50 {:.1f} us, "
+          "p99 {:.1f} us, max {:.1f} us\n",
+          j["sync_error_p50_us"].get<double>(), j["sync_error_p99_us"].get<double>(),
+          j["sync_error_max_us"].get<double>());
   }
   if (j["frames_lost"].get<std::uint64_t>() != 0 || received != sent)
     throw std::runtime_error("collect bench: the collector did not receive every frame");
@@ -199,6 +260,8 @@ void add_collect_command(CLI::App& app) {
       ->check(CLI::Range(1, 255));
   cmd->add_option("--bench-rate", args->bench_rate, "benchmark: node rate, Hz")
       ->check(CLI::Range(1.0, 10000.0));
+  cmd->add_flag("--bench-sync", args->bench_sync,
+                "benchmark: give each hub a drifting clock and synchronise all to hub00");
   cmd->add_flag("--json", args->json, "benchmark result as JSON");
   cmd->callback([args] {
     CollectArgs a = *args;

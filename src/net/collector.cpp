@@ -30,7 +30,10 @@ bool split_topic(const std::string& topic, std::string& hub, std::string& kind) 
 }  // namespace
 
 Collector::Collector(CollectorOptions options) : opt_(std::move(options)), merger_(opt_.max_wait) {
-  for (const auto& h : opt_.hubs) check_hub_id(h);
+  for (const auto& h : opt_.hubs) {
+    check_hub_id(h);
+    merger_.expect(h, now_ns());
+  }
   if (!opt_.output_csv.empty()) {
     out_ = std::fopen(opt_.output_csv.c_str(), "w");
     if (!out_)

@@ -91,6 +91,9 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
   // A 1 kHz stream batched per 10 ms keeps ~100 QoS 1 messages per second in
   // flight per hub; libmosquitto's default window of 20 would throttle bursts.
   mosquitto_max_inflight_messages_set(mosq_, 1000);
+  // Small messages must leave at once (clock sync round trips, 10 ms
+  // batches); Nagle's algorithm would hold them for the peer's delayed ACK.
+  mosquitto_int_option(mosq_, MOSQ_OPT_TCP_NODELAY, 1);
   int rc = mosquitto_connect_async(mosq_, broker_.host.c_str(), broker_.port, 30);
   if (rc == MOSQ_ERR_SUCCESS) rc = mosquitto_loop_start(mosq_);
   if (rc != MOSQ_ERR_SUCCESS) {
@@ -208,7 +211,8 @@ LocalBroker::LocalBroker(const std::string& executable) {
   {
     std::ofstream conf(config_path_);
     conf << "listener " << port_ << " 127.0.0.1\nallow_anonymous true\npersistence false\n"
-         << "max_queued_messages 100000\nmax_inflight_messages 1000\nlog_dest none\n";
+         << "max_queued_messages 100000\nmax_inflight_messages 1000\nlog_dest none\n"
+         << "set_tcp_nodelay true\n";
   }
   pid_ = ::fork();
   if (pid_ < 0) throw MqttError("local broker: fork failed");

@@ -5,13 +5,24 @@
 
 namespace mimu::net {
 
-void TimeMerger::push(const std::string& hub, const StreamBatch& batch, std::int64_t arrival_ns) {
+TimeMerger::HubState& TimeMerger::state(const std::string& hub) {
   auto [it, inserted] = index_.try_emplace(hub, hubs_.size());
   if (inserted) {
     hubs_.emplace_back();
     hubs_.back().stats.hub = hub;
   }
-  HubState& h = hubs_[it->second];
+  return hubs_[it->second];
+}
+
+void TimeMerger::expect(const std::string& hub, std::int64_t now_ns) {
+  HubState& h = state(hub);
+  if (!h.any) h.last_arrival_ns = now_ns;
+  h.expected = true;
+}
+
+void TimeMerger::push(const std::string& hub, const StreamBatch& batch, std::int64_t arrival_ns) {
+  HubState& h = state(hub);
+  const std::size_t index = index_.at(hub);
   ++h.stats.batches;
   h.last_arrival_ns = arrival_ns;
   for (const StreamFrame& f : batch.frames) {
@@ -28,8 +39,7 @@ void TimeMerger::push(const std::string& hub, const StreamBatch& batch, std::int
     }
     h.any = true;
     ++h.stats.frames;
-    pending_.emplace(f.time_ns,
-                     Pending{it->second, arrival_ns, MergedFrame{hub, batch.rate_hz, f}});
+    pending_.emplace(f.time_ns, Pending{index, arrival_ns, MergedFrame{hub, batch.rate_hz, f}});
   }
 }
 
@@ -46,8 +56,10 @@ void TimeMerger::drain(std::int64_t now_ns, std::vector<MergedFrame>& out) {
   std::int64_t watermark = std::numeric_limits<std::int64_t>::max();
   bool any_live = false;
   for (const HubState& h : hubs_) {
-    if (!h.any || now_ns - h.last_arrival_ns > max_wait_ns_) continue;
-    watermark = std::min(watermark, h.stats.last_time_ns);
+    if ((!h.any && !h.expected) || now_ns - h.last_arrival_ns > max_wait_ns_) continue;
+    // An expected hub not heard from yet could still send anything.
+    watermark = h.any ? std::min(watermark, h.stats.last_time_ns)
+                      : std::numeric_limits<std::int64_t>::min();
     any_live = true;
   }
   while (!pending_.empty()) {

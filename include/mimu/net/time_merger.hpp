@@ -37,6 +37,10 @@ class TimeMerger {
  public:
   explicit TimeMerger(std::chrono::nanoseconds max_wait) : max_wait_ns_(max_wait.count()) {}
 
+  /// Registers a hub before its first frame: until it is heard from (or
+  /// max_wait has passed since `now_ns`), nothing is released that it could
+  /// still precede. Without this a hub joins the merge at its first frame.
+  void expect(const std::string& hub, std::int64_t now_ns);
   void push(const std::string& hub, const StreamBatch& batch, std::int64_t arrival_ns);
   /// Appends to `out`, in time order, every frame that may be released at `now_ns`.
   void drain(std::int64_t now_ns, std::vector<MergedFrame>& out);
@@ -59,7 +63,9 @@ class TimeMerger {
     HubStats stats;
     std::int64_t last_arrival_ns = 0;
     bool any = false;
+    bool expected = false;
   };
+  HubState& state(const std::string& hub);
   void release(std::multimap<std::int64_t, Pending>::iterator it, std::vector<MergedFrame>& out);
 
   std::int64_t max_wait_ns_;
