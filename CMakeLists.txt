@@ -37,6 +37,7 @@ endif()
 
 add_subdirectory(src)
 add_subdirectory(apps/mimu)
+add_subdirectory(plugins/joint_angles)
 
 # Node firmware for the Cortex-M4F, tested under QEMU (docs/firmware.md).
 include(firmware/host.cmake)

@@ -31,3 +31,11 @@ if(MIMU_FIRMWARE)
     target_compile_definitions(firmware_test PRIVATE MIMU_FIRMWARE_HAVE_SEQUENCE=1)
   endif()
 endif()
+
+# The joint-angle plugin test dlopen-s the built module.
+if(TARGET body_plugin_test)
+  add_dependencies(body_plugin_test mimu_plugin_joint_angles)
+  target_compile_definitions(body_plugin_test PRIVATE
+    MIMU_JOINT_ANGLES_PLUGIN="$<TARGET_FILE:mimu_plugin_joint_angles>")
+  target_link_libraries(body_plugin_test PRIVATE ${CMAKE_DL_LIBS})
+endif()

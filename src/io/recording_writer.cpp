@@ -204,6 +204,10 @@ void write_simulated_hdf5(const std::string& path, const sim::NodeOutput& out) {
   add_cal("gyr", out.calibration.gyr);
   add_cal("acc", out.calibration.acc);
   add_cal("mag", out.calibration.mag);
+  if (out.truth_mount) {
+    const Eigen::Vector4d& m = *out.truth_mount;
+    x.datasets.push_back({"truth_mount", 4, 0, {m[0], m[1], m[2], m[3]}});
+  }
   x.string_attributes.emplace_back("scenario", out.scenario);
   x.string_attributes.emplace_back("node", out.name);
   x.string_attributes.emplace_back("sensor_model", out.sensor_model);

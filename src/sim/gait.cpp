@@ -91,6 +91,7 @@ GaitModel::GaitModel(const GaitParams& p, std::uint64_t seed) : p_(p) {
   if (!(p_.stride_hz > 0)) p_.stride_hz = walk ? 0.95 : 1.4;
   if (!(p_.speed_m_s > 0)) p_.speed_m_s = walk ? 1.3 : 3.2;
   if (!(p_.ramp_s > 0)) p_.ramp_s = 1e-3;
+  gait_start_s_ = p_.initial_rest_s + (p_.functional_calibration ? fs_.total_s() : 0.0);
   Rng rng(seed, 201);
   psi0_ = rng.uniform(-kPi, kPi);
   sigma_ = rng.uniform() < 0.5 ? -1.0 : 1.0;
@@ -100,7 +101,7 @@ GaitModel::GaitModel(const GaitParams& p, std::uint64_t seed) : p_(p) {
 
 GaitModel::Phase GaitModel::phase(double t) const {
   Phase ph{};
-  const double u = (t - p_.initial_rest_s) / p_.ramp_s;
+  const double u = (t - gait_start_s_) / p_.ramp_s;
   const Profile pr = min_jerk(u);
   ph.e = pr.s;
   ph.de = pr.ds / p_.ramp_s;
@@ -110,7 +111,62 @@ GaitModel::Phase GaitModel::phase(double t) const {
   ph.s = p_.speed_m_s * integral;
   ph.psi = psi0_ + sigma_ * ph.s / p_.path_radius_m;
   ph.dpsi = sigma_ * p_.speed_m_s * ph.e / p_.path_radius_m;
+  functional_angles(t, ph);
   return ph;
+}
+
+void GaitModel::functional_angles(double t, Phase& ph) const {
+  ph.functional = false;
+  for (int i = 0; i < 2; ++i) ph.hip[i] = ph.dhip[i] = ph.knee[i] = ph.dknee[i] = 0;
+  for (int i = 0; i < 2; ++i) ph.ankle[i] = ph.dankle[i] = 0;
+  if (!p_.functional_calibration) return;
+  double tau = t - p_.initial_rest_s;
+  // n humps of sin^2 over a window of length T: zero angle and rate at both
+  // ends, so the movement joins the rests smoothly.
+  auto humps = [](double tt, double length, int n, double& g, double& dg) {
+    const double a = kPi * n * tt / length;
+    g = std::sin(a) * std::sin(a);
+    dg = kPi * n / length * std::sin(2 * a);
+  };
+  double g = 0, dg = 0;
+  for (int side = 0; side < 2; ++side) {
+    if (tau >= 0 && tau < fs_.swing_s) {
+      // Hip flexion swing of one leg, the knee following loosely; the other
+      // leg stands straight.
+      humps(tau, fs_.swing_s, fs_.swings, g, dg);
+      ph.functional = true;
+      ph.hip[side] = 40 * kDeg * g;
+      ph.dhip[side] = 40 * kDeg * dg;
+      ph.knee[side] = 45 * kDeg * g * g;
+      ph.dknee[side] = 45 * kDeg * 2 * g * dg;
+      return;
+    }
+    tau -= fs_.swing_s + fs_.pause_s;
+  }
+  if (tau >= 0 && tau < fs_.squat_s) {
+    // Squats with the feet flat: ankle dorsiflexion = knee - hip flexion.
+    humps(tau, fs_.squat_s, fs_.squats, g, dg);
+    ph.functional = true;
+    for (int side = 0; side < 2; ++side) {
+      ph.hip[side] = 70 * kDeg * g;
+      ph.dhip[side] = 70 * kDeg * dg;
+      ph.knee[side] = 100 * kDeg * g;
+      ph.dknee[side] = 100 * kDeg * dg;
+      ph.ankle[side] = 30 * kDeg * g;
+      ph.dankle[side] = 30 * kDeg * dg;
+    }
+  }
+}
+
+LegAngles GaitModel::leg_angles(int side, double t) const {
+  const Phase ph = phase(t);
+  const double phi = ph.phi + 0.5 * side;
+  LegAngles a;
+  a.hip_flexion = ph.e * hip_flexion(p_.kind, phi).v + ph.hip[side] / kDeg;
+  a.hip_abduction = ph.e * hip_abduction(phi).v;
+  a.knee_flexion = ph.e * knee_flexion(p_.kind, phi).v + ph.knee[side] / kDeg;
+  a.ankle_dorsiflexion = ph.e * ankle_dorsiflexion(p_.kind, phi).v + ph.ankle[side] / kDeg;
+  return a;
 }
 
 RotState GaitModel::pelvis(const Phase& ph) const {
@@ -131,17 +187,23 @@ RotState GaitModel::thigh(const Phase& ph, int side) const {
   // Positive rotation about +y swings a hanging limb backwards, so flexion
   // is negative; abduction moves the right leg to -y, the left to +y.
   RotState st = scaled_axis(kX, side == 0 ? -1 : 1, hip_abduction(phi), ph.e, ph.de, ph.dphi);
-  return compose(st, scaled_axis(kY, -1, hip_flexion(p_.kind, phi), ph.e, ph.de, ph.dphi));
+  st = compose(st, scaled_axis(kY, -1, hip_flexion(p_.kind, phi), ph.e, ph.de, ph.dphi));
+  if (ph.functional) st = compose(st, axis_rotation(kY, -ph.hip[side], -ph.dhip[side]));
+  return st;
 }
 
 RotState GaitModel::knee(const Phase& ph, int side) const {
   const double phi = ph.phi + 0.5 * side;
-  return scaled_axis(kY, 1, knee_flexion(p_.kind, phi), ph.e, ph.de, ph.dphi);
+  RotState st = scaled_axis(kY, 1, knee_flexion(p_.kind, phi), ph.e, ph.de, ph.dphi);
+  if (ph.functional) st = compose(st, axis_rotation(kY, ph.knee[side], ph.dknee[side]));
+  return st;
 }
 
 RotState GaitModel::ankle(const Phase& ph, int side) const {
   const double phi = ph.phi + 0.5 * side;
-  return scaled_axis(kY, -1, ankle_dorsiflexion(p_.kind, phi), ph.e, ph.de, ph.dphi);
+  RotState st = scaled_axis(kY, -1, ankle_dorsiflexion(p_.kind, phi), ph.e, ph.de, ph.dphi);
+  if (ph.functional) st = compose(st, axis_rotation(kY, -ph.ankle[side], -ph.dankle[side]));
+  return st;
 }
 
 RotState GaitModel::segment_rotation(int seg, double t) const {
@@ -167,6 +229,13 @@ Vec3 GaitModel::segment_pose(int seg, double t, RotState* rot) const {
   const double sway = (walk ? 0.025 : 0.015) * std::sin(2 * kPi * ph.phi);
   const double height = p_.thigh_m + p_.shank_m + p_.ankle_height_m;
   Vec3 p = path + Vec3(0, 0, height) + ph.e * (bounce * Vec3(0, 0, 1) + sway * left);
+  if (ph.functional && ph.hip[0] > 0 && ph.hip[1] > 0) {
+    // Squatting: the pelvis drops and moves back so that the ankles stay put.
+    const double h = ph.hip[0], k = ph.knee[0];
+    const Vec3 forward(std::cos(ph.psi), std::sin(ph.psi), 0);
+    p += Vec3(0, 0, p_.thigh_m * (std::cos(h) - 1) + p_.shank_m * (std::cos(k - h) - 1));
+    p -= forward * (p_.thigh_m * std::sin(h) - p_.shank_m * std::sin(k - h));
+  }
   RotState st = pelvis(ph);
   if (seg == 0) {
     if (rot) *rot = st;

@@ -200,12 +200,20 @@ class Reader {
   }
 
   void gait(const json& j, const std::string& where, GaitParams& g) const {
-    keys(j, where, {"stride_hz", "speed_m_s", "initial_rest_s", "ramp_s", "path_radius_m"});
+    keys(j, where,
+         {"stride_hz", "speed_m_s", "initial_rest_s", "ramp_s", "path_radius_m",
+          "functional_calibration", "mount_offset_deg"});
     number(j, where, "stride_hz", g.stride_hz, 0.1, 5);
     number(j, where, "speed_m_s", g.speed_m_s, 0.05, 12);
     number(j, where, "initial_rest_s", g.initial_rest_s, 0, 1e6);
     number(j, where, "ramp_s", g.ramp_s, 0.01, 1e3);
     number(j, where, "path_radius_m", g.path_radius_m, 1, 1e4);
+    number(j, where, "mount_offset_deg", g.mount_offset_deg, 0, 90);
+    if (j.contains("functional_calibration")) {
+      if (!j.at("functional_calibration").is_boolean())
+        fail(path(where, "functional_calibration"), "expected true or false");
+      g.functional_calibration = j.at("functional_calibration").get<bool>();
+    }
   }
 
  private:
@@ -371,6 +379,7 @@ Scenario build_scenario(const ScenarioConfig& c) {
   if (is_gait(c.scenario)) {
     auto model = std::make_shared<const GaitModel>(c.gait, c.seed);
     sc.movement_from_s = model->params().initial_rest_s;
+    Rng mount_rng(c.seed, 310);
     // Sensor placement per segment: lateral thighs, front of the shanks, top
     // of the feet, sacrum; mounted with a few degrees of random misalignment.
     const std::array<Vec3, kSegmentCount> levers = {
@@ -388,8 +397,16 @@ Scenario build_scenario(const ScenarioConfig& c) {
           math::quat_from_rotation_vector<double>(mounts[static_cast<std::size_t>(i)]),
           math::quat_from_rotation_vector<double>(jitter));
       n.lever = levers[static_cast<std::size_t>(i)];
+      if (c.gait.mount_offset_deg > 0) {
+        // A realistic strapping error on top of the nominal mount, from its
+        // own stream so that nothing else in the session changes.
+        const double angle = c.gait.mount_offset_deg * kDeg * mount_rng.uniform(0.5, 1.0);
+        n.mount = math::quat_multiply<double>(
+            n.mount, math::quat_from_rotation_vector<double>(random_unit(mount_rng) * angle));
+      }
       sc.nodes.push_back(n);
     }
+    sc.record_mounts = c.gait.mount_offset_deg > 0 || c.gait.functional_calibration;
     sc.env.variation_origin_m = model->segment_origin(0, 0.0);
     sc.env.add_building_sources(Vec3(0, 0, 1), 2.0 * c.gait.path_radius_m + 2.0,
                                 c.field_variation_ut, 2 * c.building_sources, rng);

@@ -61,6 +61,7 @@ NodeOutput simulate_node(const Scenario& sc, std::size_t index, const SimOptions
 
   NodeOutput out;
   out.name = node.name;
+  if (sc.record_mounts) out.truth_mount = node.mount;
   Rng cal_rng(node_seed, 1);
   const TriadErrors eg = draw_errors(model.gyr, cal_rng);
   const TriadErrors ea = draw_errors(model.acc, cal_rng);

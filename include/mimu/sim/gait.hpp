@@ -29,6 +29,29 @@ struct GaitParams {
   double ramp_s = 2.0;         // from standing to full gait
   double path_radius_m = 8.0;  // the walkway is a large circle
   double thigh_m = 0.42, shank_m = 0.42, pelvis_half_width_m = 0.09, ankle_height_m = 0.08;
+  /// A functional-calibration phase between the initial rest (the static
+  /// N-pose) and the gait: hip flexion swings of the right then the left leg,
+  /// then squats, then a short rest (functional_phase_s() long). Off by
+  /// default: the built-in scenarios stay as they were.
+  bool functional_calibration = false;
+  /// Extra mounting rotation of every node on its segment, on top of the
+  /// nominal strapping (scenario.cpp): a random axis and an angle uniform in
+  /// [0.5, 1] x this, seeded. 0 (the default) leaves the mounts unchanged and
+  /// unrecorded; above 0 the files record each node's mount (truth_mount).
+  double mount_offset_deg = 0.0;
+};
+
+/// Timing of the functional-calibration phase, seconds from its start.
+struct FunctionalSchedule {
+  double swing_s = 4.0, pause_s = 1.0, squat_s = 6.0, final_rest_s = 2.0;
+  int swings = 3, squats = 3;
+  double total_s() const { return 2 * swing_s + 2 * pause_s + squat_s + final_rest_s; }
+};
+
+/// Analytic joint angles of one leg (degrees, the gait model's own curves):
+/// what the body layer's decomposition of the segment rotations must give.
+struct LegAngles {
+  double hip_flexion = 0, hip_abduction = 0, knee_flexion = 0, ankle_dorsiflexion = 0;
 };
 
 /// The 7 segments, in the order nodes are assigned to them (--nodes N takes
@@ -49,6 +72,12 @@ class GaitModel {
   Vec3 segment_pose(int seg, double t, RotState* rot) const;
   bool walking(double t) const { return t > p_.initial_rest_s; }
   const GaitParams& params() const { return p_; }
+  /// Length of the functional-calibration phase (0 when it is off); it
+  /// starts at params().initial_rest_s and the gait ramp starts after it.
+  double functional_phase_s() const { return gait_start_s_ - p_.initial_rest_s; }
+  double gait_start_s() const { return gait_start_s_; }
+  /// Hip, knee and ankle angles of leg `side` (0 right, 1 left) at t.
+  LegAngles leg_angles(int side, double t) const;
 
  private:
   struct Phase {
@@ -56,7 +85,10 @@ class GaitModel {
     double phi, dphi;  // gait phase in strides, and its rate
     double psi, dpsi;  // heading and its rate
     double s;          // distance travelled
+    bool functional;   // inside the functional-calibration phase
+    double hip[2], dhip[2], knee[2], dknee[2], ankle[2], dankle[2];  // rad, rad/s
   };
+  void functional_angles(double t, Phase& ph) const;
   Phase phase(double t) const;
   RotState pelvis(const Phase& ph) const;
   // Hip, knee or ankle state of leg `side` (0 right, 1 left).
@@ -65,6 +97,8 @@ class GaitModel {
   RotState ankle(const Phase& ph, int side) const;
 
   GaitParams p_;
+  FunctionalSchedule fs_;
+  double gait_start_s_ = 0;
   double psi0_ = 0, sigma_ = 1;
   Vec3 centre_ = Vec3::Zero();
 };

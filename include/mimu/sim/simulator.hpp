@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,7 @@ struct Scenario {
   Environment env;
   SensorModel sensor;
   double movement_from_s = 0.0;  // `movement` is 1 from here on (after the initial rest)
+  bool record_mounts = false;    // NodeOutput::truth_mount set (body-tracking sessions)
 };
 
 struct SimOptions {
@@ -52,6 +54,9 @@ struct NodeOutput {
   std::vector<Eigen::Vector3d> truth_pos;       // m, ENU, sensor position
   std::vector<Eigen::Vector3d> truth_gyr_bias;  // rad/s: b + bias drift, as in Eq. 1
   sensor::NodeCalibration calibration;          // the S and b used (Eq. 1-3)
+  /// The node's mount [w, x, y, z] (body -> sensor frame: q_sensor = q_body
+  /// (x) mount) when the scenario records it (Scenario::record_mounts).
+  std::optional<Eigen::Vector4d> truth_mount;
   /// Largest angle between the integrated orientation and the motion's
   /// analytic one (rad): how well the truth rate integrates to the truth.
   double max_integration_error_rad = 0.0;

@@ -1,0 +1,46 @@
+// Segment orientation series and joint-angle series of a whole recording:
+// what the CSV, BVH and OpenSense exports are written from.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "mimu/body/calibration.hpp"
+#include "mimu/body/joint_angles.hpp"
+
+namespace mimu::body {
+
+/// Segment orientations (segment to ENU, ISB frames), one series per segment
+/// in model order: quats[segment][sample]. Shaped like the OpenSense
+/// exporter's OrientationTable (rate_hz, time_s, names, quats).
+struct SegmentOrientationTable {
+  double rate_hz = 0;
+  std::vector<double> time_s;
+  std::vector<std::string> names;
+  std::vector<std::vector<Quatd>> quats;
+  std::size_t size() const { return time_s.size(); }
+};
+
+/// Joint angles, one series per channel ("knee_r.flexion", ...), degrees:
+/// values[channel][sample].
+struct JointAngleTable {
+  std::vector<double> time_s;
+  std::vector<std::string> channels;
+  std::vector<std::vector<double>> values;
+  /// Index of a channel, or -1.
+  int find(const std::string& channel) const;
+};
+
+/// q_segment = heading (x) q_sensor (x) q_segment_in_sensor per sample, over
+/// the samples all nodes have; nodes in model order (match_nodes).
+SegmentOrientationTable segment_orientations(const BodyModel& model, const BodyCalibration& cal,
+                                             const std::vector<const NodeSeries*>& nodes);
+
+/// Every joint's three angles (joint_angles.hpp) at every sample.
+JointAngleTable joint_angle_table(const BodyModel& model, const SegmentOrientationTable& seg);
+
+/// time_s, then one column per channel; IoError-like BodyError naming the
+/// file when it cannot be written.
+void write_joint_angles_csv(const std::string& path, const JointAngleTable& t);
+
+}  // namespace mimu::body

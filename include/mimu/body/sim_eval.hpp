@@ -1,0 +1,69 @@
+// Body tracking against the simulator's truth: simulate a gait session with
+// realistic mounting rotations (and, optionally, the functional-calibration
+// phase), fuse every node, calibrate sensor to segment, compute the joint
+// angles and compare them with the angles of the true segment rotations.
+// `mimu body eval` reports it; body_eval_test checks it.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "mimu/body/orientation_table.hpp"
+#include "mimu/sim/gait.hpp"
+
+namespace mimu::body {
+
+struct SimSessionOptions {
+  std::string scenario = "walking";  // walking or running
+  std::uint64_t seed = 1;
+  double rate_hz = 1000.0;
+  double internal_rate_hz = 10000.0;
+  double walk_s = 20.0;  // seconds of gait after the ramp
+  double mount_offset_deg = 20.0;
+  bool functional_phase = true;
+  std::string filter = "robust";
+  bool use_magnetometer = true;
+};
+
+struct SimSession {
+  BodyModel model;
+  sim::GaitParams gait;
+  double gait_start_s = 0, full_gait_s = 0, duration_s = 0;
+  TimeWindow static_window, functional_window;
+  std::vector<NodeSeries> nodes;          // fused, model order
+  std::vector<io::Recording> recordings;  // raw readings, model order
+  std::vector<sensor::NodeCalibration> sensor_calibrations;
+  SegmentOrientationTable truth;               // true segment orientations (ISB frames)
+  std::vector<Quatd> truth_segment_in_sensor;  // per segment
+  std::vector<sim::LegAngles> analytic_right;  // the gait model's own angles per sample
+};
+
+/// The sim's segment frame (x forward, y left, z up) -> ISB (x anterior, y
+/// superior, z right): q_isb = q_sim (x) sim_to_isb().
+Quatd sim_to_isb();
+
+/// Simulates and fuses the session; the model must name the simulator's
+/// segments as nodes (config/body/lower_body.json).
+SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt);
+
+/// Fuses the session's recordings again with another filter.
+void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer = true);
+
+struct ChannelError {
+  std::string channel;
+  double rmse_deg = 0, max_abs_deg = 0;
+};
+
+struct SessionEvaluation {
+  BodyCalibration calibration;
+  JointAngleTable estimate, truth;
+  std::vector<ChannelError> errors;     // every channel, over the full gait
+  std::vector<double> mount_error_deg;  // estimated vs true sensor-to-segment, per segment
+  const ChannelError* find(const std::string& channel) const;
+};
+
+/// Calibrates (static; with `functional` also the functional movements) and
+/// scores the joint angles over the gait after its ramp.
+SessionEvaluation evaluate_session(const SimSession& s, bool functional);
+
+}  // namespace mimu::body

@@ -1,0 +1,166 @@
+#include "mimu/body/sim_eval.hpp"
+
+#include <fmt/format.h>
+
+#include <atomic>
+#include <cmath>
+#include <exception>
+#include <numbers>
+#include <thread>
+
+#include "mimu/io/recording_writer.hpp"
+#include "mimu/sim/scenario.hpp"
+
+namespace mimu::body {
+namespace {
+
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+
+}  // namespace
+
+Quatd sim_to_isb() {
+  // ISB axes in the sim's segment frame: x = x, y = z (up), z = -y (right):
+  // a +90 degree turn about x.
+  const double h = std::sqrt(0.5);
+  return Quatd(h, h, 0, 0);
+}
+
+SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt) {
+  if (opt.scenario != "walking" && opt.scenario != "running")
+    throw BodyError(fmt::format("simulate_session: '{}' is not walking or running", opt.scenario));
+  sim::ScenarioConfig c = sim::default_config(opt.scenario);
+  c.seed = opt.seed;
+  c.rate_hz = opt.rate_hz;
+  c.internal_rate_hz = opt.internal_rate_hz;
+  c.gait.mount_offset_deg = opt.mount_offset_deg;
+  c.gait.functional_calibration = opt.functional_phase;
+  const sim::GaitModel gait(c.gait, c.seed);
+  SimSession s;
+  s.model = model;
+  s.gait = gait.params();
+  s.gait_start_s = gait.gait_start_s();
+  s.full_gait_s = s.gait_start_s + gait.params().ramp_s;
+  s.duration_s = s.full_gait_s + opt.walk_s;
+  c.duration_s = s.duration_s;
+  s.static_window = {0.5, gait.params().initial_rest_s - 0.2};
+  s.functional_window = opt.functional_phase
+                            ? TimeWindow{gait.params().initial_rest_s, s.gait_start_s}
+                            : TimeWindow{s.full_gait_s, s.full_gait_s + std::min(10.0, opt.walk_s)};
+  const sim::Scenario sc = sim::build_scenario(c);
+  const sim::SimOptions so = sim::sim_options(c);
+
+  // The sim's node for each model segment.
+  std::vector<std::size_t> index;
+  for (const Segment& seg : model.segments) {
+    std::size_t found = sc.nodes.size();
+    for (std::size_t i = 0; i < sc.nodes.size(); ++i)
+      if (sc.nodes[i].name == seg.node) found = i;
+    if (found == sc.nodes.size())
+      throw BodyError(fmt::format("{}: node '{}' of segment '{}' is not a simulated segment",
+                                  model.source, seg.node, seg.name));
+    index.push_back(found);
+  }
+  const std::size_t n = index.size();
+  s.nodes.resize(n);
+  s.truth.names.resize(n);
+  s.truth.quats.resize(n);
+  s.truth_segment_in_sensor.resize(n);
+  s.recordings.resize(n);
+  s.sensor_calibrations.resize(n);
+  std::vector<std::exception_ptr> errors(n);
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t i = next++; i < n; i = next++) {
+      try {
+        const sim::NodeOutput out = sim::simulate_node(sc, index[i], so);
+        s.recordings[i] = io::to_recording(out);
+        s.sensor_calibrations[i] = out.calibration;
+        eval::RunOptions ro;
+        ro.filter = opt.filter;
+        ro.calibration = out.calibration;
+        ro.use_magnetometer = opt.use_magnetometer;
+        s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
+        const Quatd mount = sc.nodes[index[i]].mount;
+        const Quatd q_c =
+            math::quat_multiply<double>(math::quat_conjugate<double>(mount), sim_to_isb());
+        s.truth_segment_in_sensor[i] = q_c;
+        s.truth.names[i] = model.segments[i].name;
+        auto& q = s.truth.quats[i];
+        q.reserve(out.quat.size());
+        for (const auto& qs : out.quat) q.push_back(math::quat_multiply<double>(qs, q_c));
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  std::thread helper(worker);
+  worker();
+  helper.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  s.truth.rate_hz = s.nodes.front().rate_hz;
+  s.truth.time_s = s.nodes.front().time_s;
+  s.analytic_right.reserve(s.truth.time_s.size());
+  for (double t : s.truth.time_s) s.analytic_right.push_back(gait.leg_angles(0, t));
+  return s;
+}
+
+void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer) {
+  std::vector<std::exception_ptr> errors(s.nodes.size());
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t i = next++; i < s.nodes.size(); i = next++) {
+      try {
+        eval::RunOptions ro;
+        ro.filter = filter;
+        ro.calibration = s.sensor_calibrations[i];
+        ro.use_magnetometer = use_magnetometer;
+        s.nodes[i] = fuse_node(s.recordings[i], s.model.segments[i].node, ro);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  std::thread helper(worker);
+  worker();
+  helper.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
+const ChannelError* SessionEvaluation::find(const std::string& channel) const {
+  for (const auto& e : errors)
+    if (e.channel == channel) return &e;
+  return nullptr;
+}
+
+SessionEvaluation evaluate_session(const SimSession& s, bool functional) {
+  const auto nodes = match_nodes(s.model, s.nodes);
+  SessionEvaluation ev;
+  ev.calibration = calibrate_static(s.model, nodes, s.static_window);
+  if (functional) calibrate_functional(s.model, nodes, s.functional_window, ev.calibration);
+  ev.estimate = joint_angle_table(s.model, segment_orientations(s.model, ev.calibration, nodes));
+  ev.truth = joint_angle_table(s.model, s.truth);
+  const std::size_t from = sample_at(s.nodes.front(), s.full_gait_s);
+  const std::size_t to = std::min(ev.estimate.time_s.size(), ev.truth.time_s.size());
+  for (std::size_t c = 0; c < ev.estimate.channels.size(); ++c) {
+    ChannelError e;
+    e.channel = ev.estimate.channels[c];
+    double sum = 0;
+    for (std::size_t k = from; k < to; ++k) {
+      const double d = std::remainder(ev.estimate.values[c][k] - ev.truth.values[c][k], 360.0);
+      sum += d * d;
+      e.max_abs_deg = std::max(e.max_abs_deg, std::abs(d));
+    }
+    e.rmse_deg = to > from ? std::sqrt(sum / static_cast<double>(to - from)) : 0.0;
+    ev.errors.push_back(e);
+  }
+  for (std::size_t i = 0; i < ev.calibration.segments.size(); ++i)
+    ev.mount_error_deg.push_back(
+        math::quat_angle_between<double>(ev.calibration.segments[i].q_segment_in_sensor,
+                                         s.truth_segment_in_sensor[i]) *
+        kRadToDeg);
+  return ev;
+}
+
+}  // namespace mimu::body

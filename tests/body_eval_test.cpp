@@ -1,0 +1,82 @@
+// Sensor-to-segment calibration and joint angles on a simulated walk with
+// 10-20 degree mounting errors: the static calibration finds each segment's
+// vertical, the functional one the whole frame, and the joint angles follow
+// the truth (the figures of docs/body.md come from `mimu body eval`, longer).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "mimu/body/sim_eval.hpp"
+
+namespace {
+
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+
+const mimu::body::SimSession& session() {
+  static const mimu::body::SimSession s = [] {
+    mimu::body::SimSessionOptions o;
+    o.scenario = "walking";
+    o.seed = 5;
+    o.rate_hz = 200;
+    o.internal_rate_hz = 4000;
+    o.walk_s = 8;
+    o.mount_offset_deg = 20;
+    return mimu::body::simulate_session(
+        mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json"),
+        o);
+  }();
+  return s;
+}
+
+double axis_error_deg(const mimu::body::Quatd& est, const mimu::body::Quatd& truth, int axis) {
+  const auto a = mimu::math::rotation_matrix<double>(est).col(axis);
+  const auto b = mimu::math::rotation_matrix<double>(truth).col(axis);
+  return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * kRadToDeg;
+}
+
+TEST(BodyEval, TheMountsAreRealisticallyOff) {
+  const auto& s = session();
+  // Against the model's nominal strapping, every node is 10-20 deg off.
+  for (std::size_t i = 0; i < s.model.segments.size(); ++i) {
+    const auto& seg = s.model.segments[i];
+    const auto r = mimu::math::rotation_matrix<double>(s.truth_segment_in_sensor[i]);
+    const double ant = std::acos(std::clamp(r.col(0).dot(seg.node_anterior), -1.0, 1.0));
+    const double sup = std::acos(std::clamp(r.col(1).dot(seg.node_superior), -1.0, 1.0));
+    EXPECT_GT(std::max(ant, sup) * kRadToDeg, 5.0) << seg.name;
+    EXPECT_LT(std::max(ant, sup) * kRadToDeg, 21.0) << seg.name;
+  }
+}
+
+TEST(BodyEval, StaticPoseFindsEachSegmentsVertical) {
+  const auto& s = session();
+  const auto ev = mimu::body::evaluate_session(s, false);
+  EXPECT_EQ(ev.calibration.method, "static");
+  for (std::size_t i = 0; i < ev.calibration.segments.size(); ++i)
+    EXPECT_LT(axis_error_deg(ev.calibration.segments[i].q_segment_in_sensor,
+                             s.truth_segment_in_sensor[i], 1),
+              1.0)
+        << ev.calibration.segments[i].segment;
+}
+
+TEST(BodyEval, FunctionalCalibrationFindsTheWholeFrameAndAnglesFollowTruth) {
+  const auto& s = session();
+  const auto st = mimu::body::evaluate_session(s, false);
+  const auto fn = mimu::body::evaluate_session(s, true);
+  EXPECT_EQ(fn.calibration.method, "static+functional");
+  for (std::size_t i = 0; i < fn.calibration.segments.size(); ++i) {
+    EXPECT_TRUE(fn.calibration.segments[i].functional) << fn.calibration.segments[i].segment;
+    EXPECT_LT(fn.mount_error_deg[i], 2.0) << fn.calibration.segments[i].segment;
+  }
+  for (const char* ch : {"hip_r.flexion", "hip_l.flexion", "knee_r.flexion", "knee_l.flexion"}) {
+    EXPECT_LT(fn.find(ch)->rmse_deg, 3.0) << ch;
+    EXPECT_LT(st.find(ch)->rmse_deg, 6.0) << ch;
+  }
+  // The functional axes remove the cross-talk of the static heading error.
+  double st_worst = 0, fn_worst = 0;
+  for (double m : st.mount_error_deg) st_worst = std::max(st_worst, m);
+  for (double m : fn.mount_error_deg) fn_worst = std::max(fn_worst, m);
+  EXPECT_LT(fn_worst, st_worst);
+}
+
+}  // namespace
