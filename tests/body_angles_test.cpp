@@ -88,22 +88,24 @@ TEST(BodyAngles, MatchTheGaitModelsAnalyticAngles) {
         const auto knee = mimu::body::joint_angles(JointType::kKnee, s, seg(thigh), seg(thigh + 1));
         const auto ankle =
             mimu::body::joint_angles(JointType::kAnkle, s, seg(thigh + 1), seg(thigh + 2));
-        worst_hip = std::max(worst_hip, std::abs(hip.deg[0] - truth.hip_flexion));
-        worst_abd = std::max(worst_abd, std::abs(-hip.deg[1] - truth.hip_abduction));
+        // The model turns the hip as abduction then flexion (Rx(b) Rz(a) in
+        // ISB axes); the ISB sequence is Z then X, so its angles are
+        // atan2(sin a, cos b cos a) and asin(sin b cos a).
+        const double f = truth.hip_flexion * kDeg, b = truth.hip_abduction * kDeg;
+        const double flex = std::atan2(std::sin(f), std::cos(b) * std::cos(f)) / kDeg;
+        const double abd = std::asin(std::sin(b) * std::cos(f)) / kDeg;
+        worst_hip = std::max(worst_hip, std::abs(hip.deg[0] - flex));
+        worst_abd = std::max(worst_abd, std::abs(-hip.deg[1] - abd));
         worst_knee = std::max(worst_knee, std::abs(knee.deg[0] - truth.knee_flexion));
         worst_ankle = std::max(worst_ankle, std::abs(ankle.deg[0] - truth.ankle_dorsiflexion));
         range_knee = std::max(range_knee, truth.knee_flexion);
       }
     }
     EXPECT_GT(range_knee, 60.0);  // swing and squats were covered
-    // Knee and ankle are single-axis joints in the model: exact.
     EXPECT_LT(worst_knee, 1e-6);
     EXPECT_LT(worst_ankle, 1e-6);
-    // The model turns the hip as abduction then flexion (X then Z), the ISB
-    // sequence is Z then X: they differ by second-order terms of the few
-    // degrees of abduction.
-    EXPECT_LT(worst_hip, 0.1);
-    EXPECT_LT(worst_abd, 0.1);
+    EXPECT_LT(worst_hip, 1e-6);
+    EXPECT_LT(worst_abd, 1e-6);
   }
 }
 

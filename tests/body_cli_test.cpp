@@ -20,12 +20,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Run {
+struct CliResult {
   int status;
   std::string output;
 };
 
-Run run(const std::string& args) {
+CliResult run(const std::string& args) {
   const std::string cmd = std::string(MIMU_CLI_PATH) + " " + args + " 2>&1";
   std::unique_ptr<FILE, int (*)(FILE*)> p(popen(cmd.c_str(), "r"), pclose);
   std::string out;
@@ -43,7 +43,7 @@ class BodyCli : public ::testing::Test {
     std::ofstream(dir_ / "scenario.json") << R"({"scenario": "walking", "duration_s": 26,
       "rate_hz": 100, "internal_rate_hz": 2000, "seed": 4, "nodes": 7,
       "motion": {"functional_calibration": true, "mount_offset_deg": 15}})";
-    const Run r = run("simulate -q " + (dir_ / "scenario.json").string() + " -o " + base());
+    const CliResult r = run("simulate -q " + (dir_ / "scenario.json").string() + " -o " + base());
     ASSERT_EQ(r.status, 0) << r.output;
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
@@ -60,14 +60,14 @@ TEST_F(BodyCli, MountsAreRecordedOnlyWhenRequested) {
   ASSERT_TRUE(m);
   EXPECT_NEAR(m->norm(), 1.0, 1e-12);
   const std::string plain = (dir_ / "plain.hdf5").string();
-  const Run r = run("simulate -q walking --nodes 1 --duration 0.5 --rate 100 -o " + plain);
+  const CliResult r = run("simulate -q walking --nodes 1 --duration 0.5 --rate 100 -o " + plain);
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_FALSE(mimu::body::read_truth_mount(plain));
 }
 
 TEST_F(BodyCli, CalibrateStoreAnglesAndBvh) {
   const std::string cal = (dir_ / "cal.json").string();
-  Run r = run("body calibrate " + base() + " -o " + cal + " --functional 3:21 --store");
+  CliResult r = run("body calibrate " + base() + " -o " + cal + " --functional 3:21 --store");
   ASSERT_EQ(r.status, 0) << r.output;
   const auto model =
       mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json");
@@ -120,7 +120,7 @@ TEST_F(BodyCli, CalibrateStoreAnglesAndBvh) {
 }
 
 TEST_F(BodyCli, MissingNodeFilesAreNamed) {
-  const Run r = run("body angles " + (dir_ / "nothere.hdf5").string() + " -o x.csv");
+  const CliResult r = run("body angles " + (dir_ / "nothere.hdf5").string() + " -o x.csv");
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.output.find("nothere_thigh_r.hdf5"), std::string::npos) << r.output;
 }

@@ -30,21 +30,22 @@ const mimu::body::SimSession& session() {
 }
 
 double axis_error_deg(const mimu::body::Quatd& est, const mimu::body::Quatd& truth, int axis) {
-  const auto a = mimu::math::rotation_matrix<double>(est).col(axis);
-  const auto b = mimu::math::rotation_matrix<double>(truth).col(axis);
+  const Eigen::Vector3d a = mimu::math::rotation_matrix<double>(est).col(axis);
+  const Eigen::Vector3d b = mimu::math::rotation_matrix<double>(truth).col(axis);
   return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * kRadToDeg;
 }
 
 TEST(BodyEval, TheMountsAreRealisticallyOff) {
   const auto& s = session();
-  // Against the model's nominal strapping, every node is 10-20 deg off.
+  // Against the model's nominal strapping every node is off by the 10-20 deg
+  // offset and the scenario's own jitter of up to 5 deg.
   for (std::size_t i = 0; i < s.model.segments.size(); ++i) {
     const auto& seg = s.model.segments[i];
-    const auto r = mimu::math::rotation_matrix<double>(s.truth_segment_in_sensor[i]);
+    const Eigen::Matrix3d r = mimu::math::rotation_matrix<double>(s.truth_segment_in_sensor[i]);
     const double ant = std::acos(std::clamp(r.col(0).dot(seg.node_anterior), -1.0, 1.0));
     const double sup = std::acos(std::clamp(r.col(1).dot(seg.node_superior), -1.0, 1.0));
     EXPECT_GT(std::max(ant, sup) * kRadToDeg, 5.0) << seg.name;
-    EXPECT_LT(std::max(ant, sup) * kRadToDeg, 21.0) << seg.name;
+    EXPECT_LT(std::max(ant, sup) * kRadToDeg, 26.0) << seg.name;
   }
 }
 

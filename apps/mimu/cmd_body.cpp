@@ -127,9 +127,14 @@ void plot_session(const std::string& path, const body::SimSession& s,
   plot::Figure fig;
   fig.title = title;
   const double t0 = s.full_gait_s, t1 = std::min(s.duration_s, s.full_gait_s + 5.0);
+  plot::Panel diff;
+  diff.title = "Estimate - truth";
+  diff.xlabel = "time (s)";
+  diff.ylabel = "error (deg)";
   for (const char* ch : {"hip_r.flexion", "knee_r.flexion"}) {
+    const std::string what = std::string(ch) == "hip_r.flexion" ? "hip" : "knee";
     plot::Panel p;
-    p.title = ch;
+    p.title = "Right " + what + " flexion";
     p.xlabel = "time (s)";
     p.ylabel = "angle (deg)";
     const int ci = fn.estimate.find(ch);
@@ -150,7 +155,23 @@ void plot_session(const std::string& path, const body::SimSession& s,
     series(st.estimate, "static calibration", "#d62728", true);
     series(fn.estimate, "static + functional", "#1f77b4", false);
     fig.panels.push_back(std::move(p));
+    for (const auto* ev : {&st, &fn}) {
+      plot::Series sr;
+      sr.label = what + (ev == &st ? ", static" : ", static + functional");
+      sr.color =
+          what == "hip" ? (ev == &st ? "#ff7f0e" : "#2ca02c") : (ev == &st ? "#d62728" : "#1f77b4");
+      sr.dashed = ev == &st;
+      for (std::size_t k = 0; k < ev->estimate.time_s.size(); ++k) {
+        if (ev->estimate.time_s[k] < t0 || ev->estimate.time_s[k] > t1) continue;
+        sr.x.push_back(ev->estimate.time_s[k]);
+        sr.y.push_back(std::remainder(ev->estimate.values[static_cast<std::size_t>(ci)][k] -
+                                          ev->truth.values[static_cast<std::size_t>(ci)][k],
+                                      360.0));
+      }
+      diff.series.push_back(std::move(sr));
+    }
   }
+  fig.panels.push_back(std::move(diff));
   plot::write_figure(fig, path);
 }
 
@@ -190,6 +211,10 @@ void run_eval(const EvalArgs& a) {
       for (double m : ev.mount_error_deg) worst = std::max(worst, m);
       fmt::print(" {:>10.2f}\n", worst);
     }
+    fmt::print("{:<8} segment orientation RMSE (static + functional), deg:", f);
+    for (std::size_t i = 0; i < evs.back().segment_error_deg.size(); ++i)
+      fmt::print(" {} {:.2f}", model.segments[i].name, evs.back().segment_error_deg[i]);
+    fmt::print("\n");
     if (!a.plot.empty() && f == a.filters.front() && evs.size() == 2) {
       plot_session(
           a.plot, s, evs[0], evs[1],

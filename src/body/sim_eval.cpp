@@ -139,7 +139,8 @@ SessionEvaluation evaluate_session(const SimSession& s, bool functional) {
   SessionEvaluation ev;
   ev.calibration = calibrate_static(s.model, nodes, s.static_window);
   if (functional) calibrate_functional(s.model, nodes, s.functional_window, ev.calibration);
-  ev.estimate = joint_angle_table(s.model, segment_orientations(s.model, ev.calibration, nodes));
+  const auto est_seg = segment_orientations(s.model, ev.calibration, nodes);
+  ev.estimate = joint_angle_table(s.model, est_seg);
   ev.truth = joint_angle_table(s.model, s.truth);
   const std::size_t from = sample_at(s.nodes.front(), s.full_gait_s);
   const std::size_t to = std::min(ev.estimate.time_s.size(), ev.truth.time_s.size());
@@ -154,6 +155,16 @@ SessionEvaluation evaluate_session(const SimSession& s, bool functional) {
     }
     e.rmse_deg = to > from ? std::sqrt(sum / static_cast<double>(to - from)) : 0.0;
     ev.errors.push_back(e);
+  }
+  for (std::size_t i = 0; i < est_seg.quats.size(); ++i) {
+    double sum = 0;
+    const std::size_t end = std::min(to, s.truth.quats[i].size());
+    for (std::size_t k = from; k < end; ++k) {
+      const double a = math::quat_angle_between<double>(est_seg.quats[i][k], s.truth.quats[i][k]);
+      sum += a * a;
+    }
+    ev.segment_error_deg.push_back(
+        end > from ? std::sqrt(sum / static_cast<double>(end - from)) * kRadToDeg : 0.0);
   }
   for (std::size_t i = 0; i < ev.calibration.segments.size(); ++i)
     ev.mount_error_deg.push_back(

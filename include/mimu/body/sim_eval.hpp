@@ -59,6 +59,9 @@ struct SessionEvaluation {
   JointAngleTable estimate, truth;
   std::vector<ChannelError> errors;     // every channel, over the full gait
   std::vector<double> mount_error_deg;  // estimated vs true sensor-to-segment, per segment
+  /// RMS angle between estimated and true segment orientation over the
+  /// scored gait, per segment: the filter's error plus the calibration's.
+  std::vector<double> segment_error_deg;
   const ChannelError* find(const std::string& channel) const;
 };
 
