@@ -8,6 +8,7 @@
 #include <numbers>
 
 #include "mimu/body/sim_eval.hpp"
+#include "mimu/sim/scenario.hpp"
 
 namespace {
 
@@ -33,6 +34,28 @@ double axis_error_deg(const mimu::body::Quatd& est, const mimu::body::Quatd& tru
   const Eigen::Vector3d a = mimu::math::rotation_matrix<double>(est).col(axis);
   const Eigen::Vector3d b = mimu::math::rotation_matrix<double>(truth).col(axis);
   return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * kRadToDeg;
+}
+
+// The functional phase's rates are exact derivatives of its rotations, as the
+// gait's are (the simulator integrates the rate at 10 kHz and compares).
+TEST(BodyEval, FunctionalPhaseRatesIntegrateToItsRotations) {
+  for (const char* name : {"walking", "running"}) {
+    auto c = mimu::sim::default_config(name);
+    c.gait.functional_calibration = true;
+    c.gait.mount_offset_deg = 20;
+    c.duration_s = 23;  // the rest, the swings and squats, the ramp
+    c.rate_hz = 100;
+    const auto sc = mimu::sim::build_scenario(c);
+    ASSERT_TRUE(sc.record_mounts);
+    for (std::size_t node : {std::size_t{1}, std::size_t{5}}) {  // thigh_r, shank_l
+      const auto o = mimu::sim::simulate_node(sc, node, mimu::sim::sim_options(c));
+      EXPECT_LT(o.max_integration_error_rad, 1e-8) << name << " node " << node;
+      ASSERT_TRUE(o.truth_mount);
+      double peak = 0;
+      for (const auto& w : o.truth_gyr) peak = std::max(peak, w.norm());
+      EXPECT_GT(peak * kRadToDeg, 60.0) << name;  // the swings do move the leg
+    }
+  }
 }
 
 TEST(BodyEval, TheMountsAreRealisticallyOff) {
