@@ -24,6 +24,7 @@ void add_align_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
 void add_allan_command(CLI::App& app);
 void add_collect_command(CLI::App& app);
+void add_body_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 
