@@ -37,6 +37,8 @@ endif()
 
 add_subdirectory(src)
 add_subdirectory(apps/mimu)
+# Hub plugins: shared objects loaded at run time (docs/plugins.md).
+add_subdirectory(plugins)
 
 # Node firmware for the Cortex-M4F, tested under QEMU (docs/firmware.md).
 include(firmware/host.cmake)

@@ -31,3 +31,29 @@ if(MIMU_FIRMWARE)
     target_compile_definitions(firmware_test PRIVATE MIMU_FIRMWARE_HAVE_SEQUENCE=1)
   endif()
 endif()
+
+# Hub plugins: the tests dlopen the real built plugins, and these test
+# plugins that misbehave on purpose (tests/plugins/), from their own folder.
+set(MIMU_TEST_PLUGIN_DIR "${CMAKE_BINARY_DIR}/test-plugins")
+foreach(p failing throwing bad_abi not_a_plugin)
+  add_library(mimu_test_plugin_${p} MODULE plugins/${p}.cpp)
+  set_target_properties(mimu_test_plugin_${p} PROPERTIES OUTPUT_NAME ${p} PREFIX "lib"
+    LIBRARY_OUTPUT_DIRECTORY "${MIMU_TEST_PLUGIN_DIR}" CXX_VISIBILITY_PRESET hidden)
+  target_include_directories(mimu_test_plugin_${p} PRIVATE ${PROJECT_SOURCE_DIR}/include)
+  add_dependencies(hub_plugin_test mimu_test_plugin_${p})
+endforeach()
+add_dependencies(hub_plugin_test mimu_plugin_tremor mimu_plugin_cadence)
+target_include_directories(hub_plugin_test PRIVATE ${PROJECT_SOURCE_DIR}/plugins)
+target_compile_definitions(hub_plugin_test PRIVATE
+  MIMU_PLUGIN_DIR="${MIMU_PLUGIN_DIR}"
+  MIMU_TEST_PLUGIN_DIR="${MIMU_TEST_PLUGIN_DIR}"
+  MIMU_TREMOR_PLUGIN="$<TARGET_FILE:mimu_plugin_tremor>"
+  MIMU_CADENCE_PLUGIN="$<TARGET_FILE:mimu_plugin_cadence>")
+
+# The recorder's kill -9 test runs this helper as the child it kills.
+add_executable(hub_record_child helpers/hub_record_child.cpp)
+target_include_directories(hub_record_child PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/helpers)
+target_link_libraries(hub_record_child PRIVATE mimu mimu_warnings)
+add_dependencies(hub_recorder_test hub_record_child)
+target_compile_definitions(hub_recorder_test PRIVATE
+  MIMU_RECORD_CHILD="$<TARGET_FILE:hub_record_child>")

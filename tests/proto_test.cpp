@@ -10,6 +10,7 @@
 #include <string_view>
 #include <vector>
 
+#include "mimu/hub/chain_budget.hpp"
 #include "mimu/proto/daisy_chain.hpp"
 
 namespace mimu::proto {
@@ -106,7 +107,9 @@ TEST(Proto, DecodeErrors) {
   EXPECT_EQ(decode(std::span<const std::uint8_t>(good.data(), 29)).error, DecodeError::kTooShort);
   EXPECT_EQ(decode(with(0, 0x5A)).error, DecodeError::kBadSync);
   EXPECT_EQ(decode(with(1, 0x21)).error, DecodeError::kBadVersion);
-  EXPECT_EQ(decode(with(1, 0x12)).error, DecodeError::kBadType);
+  EXPECT_EQ(decode(with(1, 0x1F)).error, DecodeError::kBadType);
+  // Type 2 is the raw sample now: a 16-byte length does not match it.
+  EXPECT_EQ(decode(with(1, 0x12)).error, DecodeError::kBadLength);
   EXPECT_EQ(decode(with(3, 12)).error, DecodeError::kBadLength);
   EXPECT_EQ(decode(with(20, good[20] ^ 0x01)).error, DecodeError::kBadCrc);
   EXPECT_EQ(decode(with(29, good[29] ^ 0x80)).error, DecodeError::kBadCrc);
@@ -170,6 +173,149 @@ TEST(Proto, CounterTrackerFindsGapsWrapsAndRepeats) {
   EXPECT_EQ(r.missed, 0x7FFF);
   t.reset();
   EXPECT_EQ(t.observe(42).status, S::kFirst);
+}
+
+// --- Raw-sample payload (type 2) -------------------------------------------
+
+using RawBytes = std::array<std::uint8_t, kRawFrameSize>;
+
+RawBytes packed(const RawFrame& f) {
+  RawBytes b{};
+  EXPECT_EQ(pack(f, b), kRawFrameSize);
+  return b;
+}
+
+TEST(Proto, RawFrameRoundTripKeepsEveryFieldBitExact) {
+  static_assert(kRawFrameSize == 34);
+  static_assert(kMaxFrameSize >= kQuaternionFrameSize);
+  std::mt19937 rng(21);
+  std::uniform_int_distribution<std::uint32_t> u32;
+  for (int i = 0; i < 1000; ++i) {
+    RawFrame f;
+    f.node_id = static_cast<std::uint8_t>(u32(rng));
+    f.counter = static_cast<std::uint16_t>(u32(rng));
+    f.flags = static_cast<std::uint16_t>(u32(rng));
+    f.timestamp_us = u32(rng);
+    for (int k = 0; k < 3; ++k) {
+      f.gyr[k] = static_cast<std::int16_t>(u32(rng));
+      f.acc[k] = static_cast<std::int16_t>(u32(rng));
+      f.mag[k] = static_cast<std::int16_t>(u32(rng));
+    }
+    f.mag_valid = (u32(rng) & 1u) != 0;
+    f.gyro_fs = static_cast<std::uint8_t>(u32(rng) & 3u);
+    f.accel_fs = static_cast<std::uint8_t>(u32(rng) & 3u);
+    const RawBytes b = packed(f);
+    const auto d = decode(b);
+    ASSERT_TRUE(d.ok()) << to_string(d.error);
+    EXPECT_EQ(d.type, PayloadType::kRawSample);
+    EXPECT_EQ(d.size, kRawFrameSize);
+    EXPECT_EQ(d.raw, f);
+    EXPECT_EQ(crc16_ccitt(b), 0);
+  }
+}
+
+TEST(Proto, RawFrameLayout) {
+  RawFrame f;
+  f.node_id = 2;
+  f.gyr = {-1, 0x1234, 0};
+  f.mag_valid = true;
+  f.gyro_fs = 3;
+  f.accel_fs = 1;
+  const RawBytes b = packed(f);
+  EXPECT_EQ(b[1], 0x12);  // version 1, raw payload
+  EXPECT_EQ(b[3], 20);
+  EXPECT_EQ(b[12], 0xFF);  // -1 as int16, little-endian
+  EXPECT_EQ(b[13], 0xFF);
+  EXPECT_EQ(b[14], 0x34);
+  EXPECT_EQ(b[15], 0x12);
+  EXPECT_EQ(b[30], 0x01 | (3 << 1) | (1 << 3));
+  EXPECT_EQ(b[31], 0);
+}
+
+TEST(Proto, RawFrameErrorsAndMixedChain) {
+  RawFrame f;
+  const RawBytes good = packed(f);
+  RawBytes bad = good;
+  bad[3] = 16;  // a quaternion's length with a raw type
+  EXPECT_EQ(decode(bad).error, DecodeError::kBadLength);
+  EXPECT_EQ(decode(std::span<const std::uint8_t>(good.data(), 33)).error, DecodeError::kTooShort);
+  for (std::size_t i = 0; i < 8 * good.size(); ++i) {
+    RawBytes b = good;
+    b[i / 8] ^= static_cast<std::uint8_t>(1u << (i % 8));
+    EXPECT_FALSE(decode(b).ok()) << "bit " << i;
+  }
+  // A chain may mix payload types: a raw frame, a quaternion frame, a raw frame.
+  std::vector<std::uint8_t> chain;
+  const Bytes q = packed(Frame{});
+  chain.insert(chain.end(), good.begin(), good.end());
+  chain.insert(chain.end(), q.begin(), q.end());
+  chain.insert(chain.end(), good.begin(), good.end());
+  std::span<const std::uint8_t> rest(chain);
+  std::vector<PayloadType> types;
+  while (!rest.empty()) {
+    const auto d = decode(rest);
+    ASSERT_TRUE(d.ok()) << to_string(d.error);
+    types.push_back(d.type);
+    rest = rest.subspan(d.size);
+  }
+  EXPECT_EQ(types, (std::vector<PayloadType>{PayloadType::kRawSample, PayloadType::kQuaternion,
+                                             PayloadType::kRawSample}));
+}
+
+// --- Bandwidth budget (hub/chain_budget.hpp) -------------------------------
+
+TEST(ChainBudget, SevenNodesAtOneKilohertzFitTheFourMegabitChain) {
+  const hub::ChainLink link;  // 4 MHz, raw 34-byte frames, the default overheads
+  const hub::ChainBudget b = hub::chain_budget(link, 7, 1000.0);
+  EXPECT_TRUE(b.fits) << b.summary();
+  EXPECT_EQ(b.chains, 1u);
+  EXPECT_EQ(b.bridges, 0u);
+  // 7 x 1000 x 34 x 8 = 1.904 Mbit/s of payload.
+  EXPECT_DOUBLE_EQ(b.payload_bit_rate, 1.904e6);
+  // Tick: 1 + 4 (2 command bytes) + 5 + 7 x (68 + 1) + 1 = 494 us of the 1000 us period.
+  EXPECT_NEAR(b.tick_time_s, 494e-6, 1e-12);
+  EXPECT_NEAR(b.utilisation, 0.494, 1e-9);
+  EXPECT_GT(b.overhead_fraction, 0.0);
+  // The quaternion frames of a fusing node are smaller still.
+  hub::ChainLink quat = link;
+  quat.frame_bytes = proto::kQuaternionFrameSize;
+  EXPECT_LT(hub::chain_budget(quat, 7, 1000.0).utilisation, b.utilisation);
+}
+
+TEST(ChainBudget, WhereOneChainStopsFitting) {
+  const hub::ChainLink link;
+  // At 1 kHz bandwidth alone would allow 11 raw nodes (11 x 69 + 11 = 770 us
+  // <= 800 us; 12 need 839 us).
+  EXPECT_EQ(hub::max_nodes_by_bandwidth(link, 1000.0), 11u);
+  hub::ChainLink one_chain = link;
+  one_chain.max_nodes_per_chain = 100;
+  EXPECT_TRUE(hub::chain_budget(one_chain, 11, 1000.0).fits);
+  EXPECT_FALSE(hub::chain_budget(one_chain, 12, 1000.0).fits);
+  // 7 nodes fit up to 0.8 / 494 us = 1619 Hz, so not at 2 kHz.
+  EXPECT_NEAR(hub::max_rate_hz(link, 7), 1619.4, 0.1);
+  EXPECT_FALSE(hub::chain_budget(link, 7, 2000.0).fits);
+  // The raw bit rate alone (1.9 of 4 Mbit/s) would suggest 2 kHz fits: the
+  // protocol overhead is what stops it.
+  EXPECT_LT(7.0 * 2000 * proto::kRawFrameSize * 8, 4e6);
+  EXPECT_EQ(hub::max_nodes_by_bandwidth(link, 20000.0), 0u);
+}
+
+TEST(ChainBudget, MoreNodesGoThroughBridgeStations) {
+  const hub::ChainLink link;
+  const hub::ChainBudget b14 = hub::chain_budget(link, 14, 1000.0);  // upper + lower body
+  EXPECT_EQ(b14.chains, 2u);
+  EXPECT_EQ(b14.bridges, 1u);
+  EXPECT_EQ(b14.nodes_per_chain, 7u);
+  EXPECT_TRUE(b14.fits);
+  const hub::ChainBudget b15 = hub::chain_budget(link, 15, 1000.0);
+  EXPECT_EQ(b15.chains, 3u);
+  EXPECT_EQ(b15.nodes_per_chain, 5u);
+  EXPECT_NE(b15.summary().find("3 chain(s)"), std::string::npos);
+  EXPECT_THROW(hub::chain_budget(link, 0, 1000.0), std::invalid_argument);
+  EXPECT_THROW(hub::chain_budget(link, 7, 0.0), std::invalid_argument);
+  hub::ChainLink broken = link;
+  broken.spi_clock_hz = 0.0;
+  EXPECT_THROW(hub::chain_budget(broken, 7, 1000.0), std::invalid_argument);
 }
 
 }  // namespace

@@ -18,6 +18,9 @@
 #include <optional>
 #include <sstream>
 #include <string_view>
+#include <utility>
+#include <nlohmann/json.hpp>
+#include <fmt/ranges.h>
 #include <system_error>
 
 #include "hdf5_util.hpp"
@@ -78,20 +81,38 @@ class Hdf5Reader {
     if (is_hdf5 == 0) fail_file("not an HDF5 file (no HDF5 signature)");
     file_ = h5::file_handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
     if (!file_.valid()) {
-      fail_file(fmt::format("cannot open as HDF5 (truncated or corrupt?){}", h5::error_suffix()));
+      const std::string first = h5::error_suffix();
+      // A hub recording still being written, or whose writer was killed, is
+      // marked as open for SWMR writing; SWMR-read access opens it (and sees
+      // every row up to the writer's last flush).
+      file_ = h5::file_handle(
+          H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT));
+      if (!file_.valid())
+        fail_file(fmt::format("cannot open as HDF5 (truncated or corrupt?){}", first));
     }
     root_ = h5::group_handle(H5Gopen2(file_.get(), "/", H5P_DEFAULT));
     if (!root_.valid()) fail_file(fmt::format("cannot open the root group{}", h5::error_suffix()));
+  }
+
+  /// Reads from group `group` instead of the root from now on (a hub
+  /// recording's node); messages then name "<group>/<dataset>".
+  void enter_group(const std::string& group) {
+    const htri_t e = H5Lexists(root_.get(), group.c_str(), H5P_DEFAULT);
+    if (e <= 0) fail_file(fmt::format("no group '{}'", group));
+    h5::Handle g = h5::group_handle(H5Gopen2(root_.get(), group.c_str(), H5P_DEFAULT));
+    if (!g.valid()) fail_file(fmt::format("cannot open group '{}'{}", group, h5::error_suffix()));
+    root_ = std::move(g);
+    prefix_ = group + "/";
   }
 
   [[noreturn]] void fail_file(const std::string& what) const {
     throw IoError(fmt::format("{}: {}", path_, what));
   }
   [[noreturn]] void fail(const std::string& name, const std::string& what) const {
-    throw IoError(fmt::format("{}: dataset '{}': {}", path_, name, what));
+    throw IoError(fmt::format("{}: dataset '{}{}': {}", path_, prefix_, name, what));
   }
   [[noreturn]] void fail_attr(const std::string& name, const std::string& what) const {
-    throw IoError(fmt::format("{}: attribute '{}': {}", path_, name, what));
+    throw IoError(fmt::format("{}: attribute '{}{}': {}", path_, prefix_, name, what));
   }
 
   bool has_dataset(const std::string& name) const {
@@ -342,6 +363,7 @@ class Hdf5Reader {
   std::string path_;
   h5::Handle file_;
   h5::Handle root_;  // declared after file_, so closed before it
+  std::string prefix_;  // "" or "<group>/" for messages
 };
 
 // ---------------------------------------------------------------------------
@@ -652,13 +674,70 @@ class CsvReader {
   bool has_ref_ = false;
 };
 
+// "rec.hdf5#pelvis" or "rec.hdf5#2": a hub recording's node, by group name
+// or index. Split only when the whole string is not itself an existing file.
+std::pair<std::string, std::string> split_node_selector(const std::string& path) {
+  const std::size_t hash = path.rfind('#');
+  std::error_code ec;
+  if (hash == std::string::npos || std::filesystem::exists(path, ec)) return {path, ""};
+  return {path.substr(0, hash), path.substr(hash + 1)};
+}
+
+// The node group a selector names in a hub recording (default: the first).
+std::string pick_node(const Hdf5Reader& f, const std::string& file, const std::string& selector) {
+  std::vector<std::string> nodes;
+  try {
+    nodes = nlohmann::json::parse(f.read_string_attribute("nodes")).get<std::vector<std::string>>();
+  } catch (const nlohmann::json::exception& e) {
+    f.fail_attr("nodes", fmt::format("not a JSON list of node names ({})", e.what()));
+  }
+  if (nodes.empty()) f.fail_attr("nodes", "the recording has no nodes");
+  if (selector.empty()) return nodes.front();
+  for (const auto& n : nodes)
+    if (n == selector) return n;
+  std::size_t index = 0;
+  const auto [end, err] =
+      std::from_chars(selector.data(), selector.data() + selector.size(), index);
+  if (err == std::errc() && end == selector.data() + selector.size() && index < nodes.size())
+    return nodes[index];
+  throw IoError(fmt::format("{}: no node '{}' in this hub recording; nodes: {} (or an index "
+                            "0..{})",
+                            file, selector, fmt::join(nodes, ", "), nodes.size() - 1));
+}
+
 }  // namespace
 
-Recording read_broad_hdf5(const std::string& path) {
+bool is_hub_recording(const std::string& path) {
   const h5::Session session;
-  const Hdf5Reader f(path);
+  const Hdf5Reader f(split_node_selector(path).first);
+  return f.has_attribute("format") &&
+         f.read_string_attribute("format") == "mimu-hub-recording";
+}
+
+std::vector<std::string> hub_recording_nodes(const std::string& path) {
+  const h5::Session session;
+  const std::string file = split_node_selector(path).first;
+  const Hdf5Reader f(file);
+  if (!f.has_attribute("format") || f.read_string_attribute("format") != "mimu-hub-recording")
+    f.fail_file("not a mimu hub recording (no root attribute format = 'mimu-hub-recording')");
+  return nlohmann::json::parse(f.read_string_attribute("nodes")).get<std::vector<std::string>>();
+}
+
+Recording read_broad_hdf5(const std::string& path_and_node) {
+  const h5::Session session;
+  const auto [path, selector] = split_node_selector(path_and_node);
+  Hdf5Reader f(path);
   Recording rec;
-  rec.source = path;
+  rec.source = path_and_node;
+  const bool hub = f.has_attribute("format") &&
+                   f.read_string_attribute("format") == "mimu-hub-recording";
+  if (hub) {
+    f.enter_group(pick_node(f, path, selector));
+  } else if (!selector.empty()) {
+    f.fail_file(fmt::format("'#{}' selects a node, but this is not a hub recording (a BROAD file "
+                            "holds one node)",
+                            selector));
+  }
 
   rec.gyr = f.read_rows<3>("imu_gyr", 0, "");
   const hsize_t n = rec.gyr.size();
@@ -706,7 +785,7 @@ Recording read_csv(const std::string& path) {
 }
 
 Recording read_recording(const std::string& path) {
-  switch (file_format(path)) {
+  switch (file_format(split_node_selector(path).first)) {
     case FileFormat::kHdf5:
       return read_broad_hdf5(path);
     case FileFormat::kCsv:

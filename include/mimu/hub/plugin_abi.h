@@ -45,7 +45,9 @@ typedef struct mimu_plugin_channel {
   double value;
 } mimu_plugin_channel;
 
-/* Called by the plugin from inside on_frame to publish values for this frame. */
+/* Called by the plugin from inside on_frame to publish values for this frame.
+ * The hub copies the name and value before emit returns; the channel may live
+ * on the plugin's stack. Only valid during the on_frame call it was given to. */
 typedef void (*mimu_plugin_emit_fn)(void* emit_ctx, const mimu_plugin_channel* channel);
 
 typedef struct mimu_plugin_api {
@@ -58,13 +60,25 @@ typedef struct mimu_plugin_api {
   void* (*create)(const char* config_json, size_t node_count, double rate_hz, char* err,
                   size_t err_size);
   /* Returns 0 on success; non-zero means failure, with a message in err: the
-   * hub then unloads the plugin, logs the message and goes on. */
+   * hub then unloads the plugin, logs the message and goes on. Called from the
+   * hub's pipeline thread once per tick (up to 1 kHz): it must not block, and
+   * must not let a C++ exception escape (catch and return non-zero; the hub
+   * also catches, but an exception crossing a C boundary is not portable). */
   int (*on_frame)(void* instance, const mimu_plugin_frame* frame, mimu_plugin_emit_fn emit,
                   void* emit_ctx, char* err, size_t err_size);
   void (*destroy)(void* instance);
 } mimu_plugin_api;
 
 typedef const mimu_plugin_api* (*mimu_plugin_entry_fn)(void);
+
+/* Marks the entry point as exported even when the plugin is built with
+ * -fvisibility=hidden (recommended: only the entry point is then visible):
+ *   MIMU_PLUGIN_EXPORT const mimu_plugin_api* mimu_plugin_entry(void) { ... } */
+#if defined(__GNUC__) || defined(__clang__)
+#define MIMU_PLUGIN_EXPORT __attribute__((visibility("default")))
+#else
+#define MIMU_PLUGIN_EXPORT
+#endif
 
 #ifdef __cplusplus
 }

@@ -18,6 +18,21 @@
 //
 // 30 bytes per node per sample: 7 nodes at 1 kHz are 1.7 Mbit/s of the
 // chain's 4 Mbit/s.
+//
+// Payload type 2 (raw sample; a node that leaves the fusion to the hub) has
+// the same header and a 20-byte payload, 34 bytes per frame:
+//
+//   12     6    gyroscope x, y, z: int16 counts as the sensor gave them
+//   18     6    accelerometer x, y, z: int16 counts
+//   24     6    magnetometer x, y, z: int16 counts (meaningful when bit 0 below is set)
+//   30     1    bit 0: magnetometer sample fresh this tick; bits 1-2: gyro
+//               full-scale code (0..3: 250/500/1000/2000 dps); bits 3-4:
+//               accelerometer full-scale code (0..3: 2/4/8/16 g); others 0
+//   31     1    reserved, 0
+//   32     2    CRC-16 of bytes 0..31, as above
+//
+// The full-scale codes travel in every frame so the hub scales counts right
+// even across a range change. hub/chain_budget.hpp checks what fits the chain.
 #pragma once
 
 #include <array>
@@ -33,10 +48,14 @@ inline constexpr std::uint8_t kVersion = 1;
 inline constexpr std::size_t kHeaderSize = 12;
 inline constexpr std::size_t kCrcSize = 2;
 
-enum class PayloadType : std::uint8_t { kQuaternion = 1 };
+enum class PayloadType : std::uint8_t { kQuaternion = 1, kRawSample = 2 };
 
 inline constexpr std::size_t kQuaternionPayloadSize = 16;
 inline constexpr std::size_t kQuaternionFrameSize = kHeaderSize + kQuaternionPayloadSize + kCrcSize;
+inline constexpr std::size_t kRawPayloadSize = 20;
+inline constexpr std::size_t kRawFrameSize = kHeaderSize + kRawPayloadSize + kCrcSize;
+/// The largest frame of any payload type (a receive buffer's size).
+inline constexpr std::size_t kMaxFrameSize = kRawFrameSize;
 
 /// One node's output for one sample.
 struct Frame {
@@ -47,6 +66,20 @@ struct Frame {
   std::array<float, 4> quat{1.0f, 0.0f, 0.0f, 0.0f};  // [w, x, y, z], sensor relative to ENU
 
   friend bool operator==(const Frame&, const Frame&) = default;
+};
+
+/// One node's raw sensor sample for one tick (payload type 2).
+struct RawFrame {
+  std::uint8_t node_id = 0;
+  std::uint16_t counter = 0;
+  std::uint16_t flags = 0;  // node status bits; 0 when all is well
+  std::uint32_t timestamp_us = 0;
+  std::array<std::int16_t, 3> gyr{}, acc{}, mag{};  // sensor counts
+  bool mag_valid = false;
+  std::uint8_t gyro_fs = 0;   // 0..3: +-250, 500, 1000, 2000 dps
+  std::uint8_t accel_fs = 0;  // 0..3: +-2, 4, 8, 16 g
+
+  friend bool operator==(const RawFrame&, const RawFrame&) = default;
 };
 
 namespace detail {
@@ -110,6 +143,32 @@ constexpr std::size_t pack(const Frame& f, std::span<std::uint8_t, kQuaternionFr
   return kQuaternionFrameSize;
 }
 
+/// Packs a raw-sample frame; returns the number of bytes written
+/// (kRawFrameSize). Full-scale codes above 3 are masked to two bits.
+constexpr std::size_t pack(const RawFrame& f, std::span<std::uint8_t, kRawFrameSize> out) {
+  std::uint8_t* p = out.data();
+  p[0] = kSync;
+  p[1] = static_cast<std::uint8_t>((kVersion << 4) |
+                                   static_cast<std::uint8_t>(PayloadType::kRawSample));
+  p[2] = f.node_id;
+  p[3] = static_cast<std::uint8_t>(kRawPayloadSize);
+  detail::put_u16(p + 4, f.counter);
+  detail::put_u16(p + 6, f.flags);
+  detail::put_u32(p + 8, f.timestamp_us);
+  for (int i = 0; i < 3; ++i) {
+    detail::put_u16(p + 12 + 2 * i, static_cast<std::uint16_t>(f.gyr[i]));
+    detail::put_u16(p + 18 + 2 * i, static_cast<std::uint16_t>(f.acc[i]));
+    detail::put_u16(p + 24 + 2 * i, static_cast<std::uint16_t>(f.mag[i]));
+  }
+  p[30] = static_cast<std::uint8_t>((f.mag_valid ? 1u : 0u) | ((f.gyro_fs & 3u) << 1) |
+                                    ((f.accel_fs & 3u) << 3));
+  p[31] = 0;
+  const std::uint16_t crc = crc16_ccitt(out.first(kHeaderSize + kRawPayloadSize));
+  p[32] = static_cast<std::uint8_t>(crc >> 8);
+  p[33] = static_cast<std::uint8_t>(crc);
+  return kRawFrameSize;
+}
+
 enum class DecodeError : std::uint8_t {
   kNone,
   kTooShort,    // fewer bytes than a header, or than the header's length says
@@ -142,7 +201,9 @@ constexpr const char* to_string(DecodeError e) {
 
 struct DecodeResult {
   DecodeError error = DecodeError::kNone;
-  Frame frame;
+  PayloadType type = PayloadType::kQuaternion;
+  Frame frame;   // a quaternion frame (type kQuaternion)
+  RawFrame raw;  // a raw-sample frame (type kRawSample)
   std::size_t size = 0;  // bytes of the frame, when the header was readable
   bool ok() const { return error == DecodeError::kNone; }
 };
@@ -164,29 +225,52 @@ constexpr DecodeResult decode(std::span<const std::uint8_t> in) {
     r.error = DecodeError::kBadVersion;
     return r;
   }
-  if ((p[1] & 0x0Fu) != static_cast<std::uint8_t>(PayloadType::kQuaternion)) {
+  const std::uint8_t type = p[1] & 0x0Fu;
+  std::size_t payload = 0;
+  if (type == static_cast<std::uint8_t>(PayloadType::kQuaternion)) {
+    payload = kQuaternionPayloadSize;
+  } else if (type == static_cast<std::uint8_t>(PayloadType::kRawSample)) {
+    payload = kRawPayloadSize;
+  } else {
     r.error = DecodeError::kBadType;
     return r;
   }
-  if (p[3] != kQuaternionPayloadSize) {
+  r.type = static_cast<PayloadType>(type);
+  if (p[3] != payload) {
     r.error = DecodeError::kBadLength;
     return r;
   }
-  r.size = kQuaternionFrameSize;
-  if (in.size() < kQuaternionFrameSize) {
+  const std::size_t size = kHeaderSize + payload + kCrcSize;
+  r.size = size;
+  if (in.size() < size) {
     r.error = DecodeError::kTooShort;
     return r;
   }
-  if (crc16_ccitt(in.first(kQuaternionFrameSize)) != 0) {
+  if (crc16_ccitt(in.first(size)) != 0) {
     r.error = DecodeError::kBadCrc;
     return r;
   }
-  r.frame.node_id = p[2];
-  r.frame.counter = detail::get_u16(p + 4);
-  r.frame.flags = detail::get_u16(p + 6);
-  r.frame.timestamp_us = detail::get_u32(p + 8);
-  for (int i = 0; i < 4; ++i)
-    r.frame.quat[i] = std::bit_cast<float>(detail::get_u32(p + 12 + 4 * i));
+  if (r.type == PayloadType::kQuaternion) {
+    r.frame.node_id = p[2];
+    r.frame.counter = detail::get_u16(p + 4);
+    r.frame.flags = detail::get_u16(p + 6);
+    r.frame.timestamp_us = detail::get_u32(p + 8);
+    for (int i = 0; i < 4; ++i)
+      r.frame.quat[i] = std::bit_cast<float>(detail::get_u32(p + 12 + 4 * i));
+    return r;
+  }
+  r.raw.node_id = p[2];
+  r.raw.counter = detail::get_u16(p + 4);
+  r.raw.flags = detail::get_u16(p + 6);
+  r.raw.timestamp_us = detail::get_u32(p + 8);
+  for (int i = 0; i < 3; ++i) {
+    r.raw.gyr[i] = static_cast<std::int16_t>(detail::get_u16(p + 12 + 2 * i));
+    r.raw.acc[i] = static_cast<std::int16_t>(detail::get_u16(p + 18 + 2 * i));
+    r.raw.mag[i] = static_cast<std::int16_t>(detail::get_u16(p + 24 + 2 * i));
+  }
+  r.raw.mag_valid = (p[30] & 1u) != 0;
+  r.raw.gyro_fs = static_cast<std::uint8_t>((p[30] >> 1) & 3u);
+  r.raw.accel_fs = static_cast<std::uint8_t>((p[30] >> 3) & 3u);
   return r;
 }
 

@@ -1,0 +1,248 @@
+// The plugin host (include/mimu/hub/plugin_host.hpp) with the real built
+// plugins (plugins/tremor, plugins/cadence) and test plugins that fail or
+// throw on purpose (tests/plugins/): loading by name only, refusals, unload
+// and reload, a failing plugin unloaded while the others go on, and what the
+// two example plugins find in simulated data.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <unistd.h>
+#include <string>
+#include <vector>
+
+#include "mimu/hub/plugin_host.hpp"
+#include "mimu/sim/scenario.hpp"
+#include "mimu/sim/simulator.hpp"
+
+namespace mimu::hub {
+namespace {
+
+namespace fs = std::filesystem;
+
+PluginHost make_host() {
+  return PluginHost({MIMU_PLUGIN_DIR, MIMU_TEST_PLUGIN_DIR});
+}
+
+Frame make_frame(std::size_t nodes, std::uint64_t tick, double rate) {
+  Frame f;
+  f.tick = tick;
+  f.rate_hz = rate;
+  f.time_ns = std::llround(static_cast<double>(tick) * 1e9 / rate);
+  f.nodes.resize(nodes);
+  for (auto& n : f.nodes) {
+    n.raw.status = NodeStatus::kOk;
+    n.fresh = true;
+  }
+  return f;
+}
+
+std::string load_error(PluginHost& host, const std::string& name, const nlohmann::json& cfg = {}) {
+  try {
+    host.load(name, cfg, 2, 1000.0);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PluginHost, FindsTheBuiltPluginsByName) {
+  PluginHost host = make_host();
+  const auto names = host.available();
+  for (const char* n : {"tremor", "cadence", "failing", "throwing"})
+    EXPECT_NE(std::find(names.begin(), names.end(), n), names.end()) << n;
+  const PluginInfo info = host.load("tremor", nlohmann::json::object(), 3, 1000.0);
+  EXPECT_EQ(info.name, "tremor");
+  EXPECT_EQ(info.version, "1.0.0");
+  EXPECT_FALSE(info.description.empty());
+  EXPECT_EQ(fs::path(info.path), fs::canonical(MIMU_TREMOR_PLUGIN));
+  ASSERT_EQ(host.list().size(), 1u);
+  EXPECT_EQ(host.list()[0].id, info.id);
+}
+
+TEST(PluginHost, RefusesPathsAndUnknownNames) {
+  PluginHost host = make_host();
+  for (const char* bad : {"../plugins/tremor", "/tmp/libtremor", "sub\\tremor", "..", ""}) {
+    const std::string e = load_error(host, bad);
+    EXPECT_FALSE(e.empty()) << bad;
+    if (std::string(bad).size() > 0) EXPECT_NE(e.find("refused"), std::string::npos) << e;
+  }
+  const std::string missing = load_error(host, "no_such_plugin");
+  EXPECT_NE(missing.find("not found"), std::string::npos) << missing;
+  EXPECT_NE(missing.find(MIMU_PLUGIN_DIR), std::string::npos) << missing;
+  const std::string abi = load_error(host, "bad_abi");
+  EXPECT_NE(abi.find("ABI version 99"), std::string::npos) << abi;
+  const std::string entry = load_error(host, "not_a_plugin");
+  EXPECT_NE(entry.find("mimu_plugin_entry"), std::string::npos) << entry;
+  EXPECT_TRUE(host.list().empty());
+}
+
+TEST(PluginHost, SymlinkOutOfTheAllowedFolderIsRefused) {
+  const fs::path dir = fs::temp_directory_path() / ("mimu_plugin_link_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  fs::remove(dir / "libescape.so");
+  fs::create_symlink(MIMU_TREMOR_PLUGIN, dir / "libescape.so");
+  PluginHost host({dir});
+  const std::string e = load_error(host, "escape");
+  EXPECT_NE(e.find("outside the plugin folder"), std::string::npos) << e;
+  fs::remove_all(dir);
+}
+
+TEST(PluginHost, CreateErrorsAndThrowsAreReported) {
+  PluginHost host = make_host();
+  const std::string fail = load_error(host, "failing", {{"fail_create", 1}});
+  EXPECT_NE(fail.find("asked to fail in create"), std::string::npos) << fail;
+  const std::string thrown = load_error(host, "throwing", {{"throw_in_create", 1}});
+  EXPECT_NE(thrown.find("thrown from create"), std::string::npos) << thrown;
+  const std::string typo = load_error(host, "tremor", {{"windw_s", 2}});
+  EXPECT_NE(typo.find("unknown key 'windw_s'"), std::string::npos) << typo;
+  const std::string range = load_error(host, "cadence", {{"node", 5}});
+  EXPECT_NE(range.find("node 5"), std::string::npos) << range;
+  EXPECT_TRUE(host.list().empty());
+}
+
+TEST(PluginHost, FailingAndThrowingPluginsAreUnloadedAndTheOthersGoOn) {
+  PluginHost host = make_host();
+  std::vector<std::string> logged;
+  host.set_logger([&](const std::string& m) { logged.push_back(m); });
+  const PluginInfo failing = host.load("failing", {{"fail_at", 3}}, 2, 100.0);
+  const PluginInfo throwing = host.load("throwing", {}, 2, 100.0);
+  const PluginInfo tremor = host.load("tremor", {{"window_s", 0.1}, {"hop_s", 0.05}}, 2, 100.0);
+  std::vector<DerivedValue> out;
+  std::vector<std::string> failures;
+  std::size_t tremor_values = 0;
+  for (std::uint64_t t = 0; t < 40; ++t) {
+    out.clear();
+    host.process(make_frame(2, t, 100.0), out, failures);
+    for (const auto& v : out) {
+      EXPECT_EQ(v.tick, t);
+      if (v.plugin_id == tremor.id) ++tremor_values;
+      if (v.plugin_id == failing.id) {
+        EXPECT_EQ(v.name, "failing.count");
+        EXPECT_EQ(v.node, -1);
+        EXPECT_LT(v.value, 3.0);  // the failing frame's own values are not published
+      }
+    }
+    if (t == 1) {
+      ASSERT_EQ(failures.size(), 1u);  // throwing: second frame
+      EXPECT_NE(failures[0].find("thrown from on_frame"), std::string::npos) << failures[0];
+    }
+  }
+  ASSERT_EQ(failures.size(), 2u);
+  EXPECT_NE(failures[1].find("went wrong at frame 3"), std::string::npos) << failures[1];
+  EXPECT_NE(failures[1].find(failing.id), std::string::npos);
+  EXPECT_EQ(logged, failures);
+  ASSERT_EQ(host.list().size(), 1u);
+  EXPECT_EQ(host.list()[0].id, tremor.id);
+  EXPECT_NE(host.list()[0].id, throwing.id);
+  EXPECT_GT(tremor_values, 0u);  // the good plugin kept running
+}
+
+TEST(PluginHost, UnloadAndReload) {
+  PluginHost host = make_host();
+  const PluginInfo a = host.load("cadence", {}, 1, 1000.0);
+  EXPECT_THROW(host.unload("cadence-999"), std::runtime_error);
+  host.unload(a.id);
+  EXPECT_TRUE(host.list().empty());
+  EXPECT_THROW(host.unload(a.id), std::runtime_error);
+  const PluginInfo b = host.load("cadence", {}, 1, 1000.0);
+  EXPECT_NE(a.id, b.id);
+  const PluginInfo c = host.load("cadence", {{"node", 0}}, 1, 1000.0);  // two instances
+  EXPECT_EQ(host.list().size(), 2u);
+  std::vector<DerivedValue> out;
+  std::vector<std::string> failures;
+  host.process(make_frame(1, 0, 1000.0), out, failures);
+  EXPECT_TRUE(failures.empty());
+  host.unload(b.id);
+  host.unload(c.id);
+}
+
+// --- What the example plugins find ----------------------------------------
+
+// Runs node 0 of `sc` at `rate` through `plugin` and returns the last value
+// of each channel of node 0.
+std::map<std::string, double> run_plugin(const std::string& plugin, const nlohmann::json& cfg,
+                                         const sim::Scenario& sc, double rate, double from_s = 0.0,
+                                         std::size_t node = 0) {
+  sim::SimOptions opt;
+  opt.rate_hz = rate;
+  opt.mag_rate_hz = rate;
+  const sim::NodeOutput sim_out = sim::simulate_node(sc, node, opt);
+  PluginHost host = make_host();
+  host.load(plugin, cfg, 1, rate);
+  std::map<std::string, double> last;
+  std::vector<DerivedValue> out;
+  std::vector<std::string> failures;
+  for (std::size_t k = 0; k < sim_out.gyr.size(); ++k) {
+    Frame f = make_frame(1, k, rate);
+    f.nodes[0].gyr = sim_out.gyr[k];
+    f.nodes[0].acc = sim_out.acc[k];
+    out.clear();
+    host.process(f, out, failures);
+    if (static_cast<double>(k) / rate < from_s) continue;
+    for (const auto& v : out) last[v.name] = v.value;
+  }
+  EXPECT_TRUE(failures.empty());
+  return last;
+}
+
+sim::Scenario still_hand_with(double freq_hz, double amplitude_rad) {
+  sim::ScenarioConfig c = sim::default_config("handheld");
+  c.duration_s = 6.0;
+  c.calibrated = true;
+  c.handheld.rest_s = {10.0, 10.0};  // one long rest: the hand is still but for the tremor
+  sim::TremorEpisode ep;
+  ep.t_start_s = 1.0;
+  ep.t_end_s = 6.0;
+  ep.frequency_hz = freq_hz;
+  ep.angle_amplitude_rad = amplitude_rad;
+  c.handheld.tremor = {ep};
+  return sim::build_scenario(c);
+}
+
+TEST(TremorPlugin, FindsANineHertzTremorAtOneKilohertz) {
+  const auto r = run_plugin("tremor", {}, still_hand_with(9.0, 0.01), 1000.0, 4.0);
+  ASSERT_TRUE(r.count("tremor.freq_hz"));
+  EXPECT_NEAR(r.at("tremor.freq_hz"), 9.0, 0.15);
+  // Angle amplitude 0.01 rad at 9 Hz: rate amplitude 0.57 rad/s per axis,
+  // mean square 0.16 (rad/s)^2 per axis; most of it in the band.
+  EXPECT_GT(r.at("tremor.power"), 0.2);
+  EXPECT_GT(r.at("tremor.band_ratio"), 0.8);
+}
+
+TEST(TremorPlugin, AHundredHertzStreamFoldsVibrationIntoTheTremorBand) {
+  // A 91 Hz vibration (a tool or a vehicle), no tremor. At 1 kHz it stays at
+  // 91 Hz and the band holds almost nothing of it; at 100 Hz it folds to
+  // 100 - 91 = 9 Hz and looks exactly like the tremor of the previous test.
+  const sim::Scenario sc = still_hand_with(91.0, 0.001);
+  const auto fast = run_plugin("tremor", {}, sc, 1000.0, 4.0);
+  const auto slow = run_plugin("tremor", {}, sc, 100.0, 4.0);
+  EXPECT_LT(fast.at("tremor.band_ratio"), 0.05);
+  EXPECT_GT(slow.at("tremor.band_ratio"), 0.8);
+  EXPECT_NEAR(slow.at("tremor.freq_hz"), 9.0, 0.15);
+  EXPECT_GT(slow.at("tremor.power"), 100.0 * fast.at("tremor.power"));
+  // A genuine 9 Hz tremor is below 50 Hz and seen at 100 Hz too; what 100 Hz
+  // cannot do is tell it from the folded vibration.
+  const auto genuine = run_plugin("tremor", {}, still_hand_with(9.0, 0.01), 100.0, 4.0);
+  EXPECT_NEAR(genuine.at("tremor.freq_hz"), 9.0, 0.15);
+}
+
+TEST(CadencePlugin, WalkingScenarioCadenceMatchesTheGaitModel) {
+  sim::ScenarioConfig c = sim::default_config("walking");
+  c.duration_s = 25.0;
+  const sim::Scenario sc = sim::build_scenario(c);
+  const double expected = 2.0 * 60.0 * 0.95;  // GaitParams default stride rate: 114 steps/min
+  for (const std::size_t node : {std::size_t{2}, std::size_t{3}}) {  // shank_r, foot_r
+    const auto r = run_plugin("cadence", {}, sc, 1000.0, 0.0, node);
+    ASSERT_TRUE(r.count("cadence.steps_per_min")) << sc.nodes[node].name;
+    EXPECT_NEAR(r.at("cadence.steps_per_min"), expected, 3.0) << sc.nodes[node].name;
+    // About 20 s of gait after the rest and the ramp: ~36-40 steps.
+    EXPECT_GT(r.at("cadence.steps"), 32.0) << sc.nodes[node].name;
+    EXPECT_LT(r.at("cadence.steps"), 46.0) << sc.nodes[node].name;
+  }
+}
+
+}  // namespace
+}  // namespace mimu::hub
