@@ -82,9 +82,12 @@ TEST(Icm20602Driver, RoundTripOfPhysicalValuesAtEveryFullScale) {
       const double a_lsb = kStandardGravity / accel_lsb_per_g(accel_fs_code(a));
       for (int k = 0; k < 3; ++k) {
         // Within half an LSB, unless the value is beyond the range (saturated).
-        if (std::abs(gyr[k]) < g * kDeg) EXPECT_NEAR(s.gyr[k], gyr[k], 0.5 * g_lsb + 1e-12) << g;
-        if (std::abs(acc[k]) < a * kStandardGravity)
+        if (std::abs(gyr[k]) < g * kDeg) {
+          EXPECT_NEAR(s.gyr[k], gyr[k], 0.5 * g_lsb + 1e-12) << g;
+        }
+        if (std::abs(acc[k]) < a * kStandardGravity) {
           EXPECT_NEAR(s.acc[k], acc[k], 0.5 * a_lsb + 1e-12) << a;
+        }
       }
       EXPECT_NEAR(s.temperature_c, 31.5, 0.5 / 326.8);
     }

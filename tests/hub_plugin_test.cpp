@@ -67,7 +67,9 @@ TEST(PluginHost, RefusesPathsAndUnknownNames) {
   for (const char* bad : {"../plugins/tremor", "/tmp/libtremor", "sub\\tremor", "..", ""}) {
     const std::string e = load_error(host, bad);
     EXPECT_FALSE(e.empty()) << bad;
-    if (std::string(bad).size() > 0) EXPECT_NE(e.find("refused"), std::string::npos) << e;
+    if (std::string(bad).size() > 0) {
+      EXPECT_NE(e.find("refused"), std::string::npos) << e;
+    }
   }
   const std::string missing = load_error(host, "no_such_plugin");
   EXPECT_NE(missing.find("not found"), std::string::npos) << missing;

@@ -43,7 +43,9 @@ std::vector<T> read_column(const fs::path& file, const std::string& name, hid_t 
   hsize_t n = 0;
   H5Sget_simple_extent_dims(s, &n, nullptr);
   std::vector<T> out(n);
-  if (n > 0) EXPECT_GE(H5Dread(d, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), 0);
+  if (n > 0) {
+    EXPECT_GE(H5Dread(d, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), 0);
+  }
   H5Sclose(s);
   H5Dclose(d);
   H5Fclose(f);
