@@ -32,6 +32,9 @@ fs::path temp_file(const std::string& name) {
   return dir / name;
 }
 
+// H5S_ALL is a C-style cast macro (-Wold-style-cast); the same value.
+constexpr hid_t kAll = 0;
+
 // One 1-D integer dataset of a (possibly still open, or crashed) hub file.
 template <typename T>
 std::vector<T> read_column(const fs::path& file, const std::string& name, hid_t mem_type) {
@@ -44,7 +47,7 @@ std::vector<T> read_column(const fs::path& file, const std::string& name, hid_t 
   H5Sget_simple_extent_dims(s, &n, nullptr);
   std::vector<T> out(n);
   if (n > 0) {
-    EXPECT_GE(H5Dread(d, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), 0);
+    EXPECT_GE(H5Dread(d, mem_type, kAll, kAll, H5P_DEFAULT, out.data()), 0);
   }
   H5Sclose(s);
   H5Dclose(d);
@@ -167,6 +170,8 @@ TEST(Recorder, SurvivesKillNineLosingAtMostTheLastSecond) {
   // The file opens (in SWMR-read mode: the writer never closed it) and holds
   // every frame up to at most one second of frame time before the last one
   // the child reported, each intact.
+  std::printf("child killed after handing over tick %lld; %zu frames on disk\n", last,
+              io::read_recording(file.string()).size());
   for (std::size_t node = 0; node < nodes; ++node) {
     const io::Recording rec = io::read_recording(file.string() + "#" + std::to_string(node));
     EXPECT_GE(static_cast<long long>(rec.size()), last + 1 - static_cast<long long>(rate))

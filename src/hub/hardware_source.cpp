@@ -220,6 +220,19 @@ std::unique_ptr<SimulatedHardwareChain> make_simulated_hardware_chain(const sim:
       }
     }
   };
+  // The magnetometers start their first measurement while being configured,
+  // before the first tick: let them see the session's first field.
+  for (std::size_t i = 0; i < chain->truth.size(); ++i) {
+    for (const Eigen::Vector3d& m : chain->truth[i].mag) {
+      if (!m.allFinite()) continue;
+      if (improved) {
+        chain->mmc[i]->set_field(m);
+      } else {
+        chain->mpu[i]->magnetometer_bus().set_field(m);
+      }
+      break;
+    }
+  }
   chain->source = std::make_unique<HardwareChainSource>(std::move(devices), opt.rate_hz, feed);
   return chain;
 }
