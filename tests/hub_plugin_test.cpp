@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -194,10 +195,14 @@ sim::Scenario still_hand_with(double freq_hz, double amplitude_rad) {
   sim::ScenarioConfig c = sim::default_config("handheld");
   c.duration_s = 6.0;
   c.calibrated = true;
-  c.handheld.rest_s = {10.0, 10.0};  // one long rest: the hand is still but for the tremor
+  // One long rest: the hand is still but for the tremor (no gesture, no
+  // physiological tremor).
+  c.handheld.initial_rest_s = 10.0;
+  c.handheld.rest_s = {10.0, 10.0};
+  c.handheld.hand_tremor_rad = 0.0;
   sim::TremorEpisode ep;
   ep.t_start_s = 1.0;
-  ep.t_end_s = 6.0;
+  ep.t_end_s = 10.0;  // beyond the end: no ramp-out in the last window
   ep.frequency_hz = freq_hz;
   ep.angle_amplitude_rad = amplitude_rad;
   c.handheld.tremor = {ep};
@@ -208,10 +213,14 @@ TEST(TremorPlugin, FindsANineHertzTremorAtOneKilohertz) {
   const auto r = run_plugin("tremor", {}, still_hand_with(9.0, 0.01), 1000.0, 4.0);
   ASSERT_TRUE(r.count("tremor.freq_hz"));
   EXPECT_NEAR(r.at("tremor.freq_hz"), 9.0, 0.15);
+  std::printf("9 Hz tremor at 1 kHz: %.3f Hz, power %.3f, band ratio %.3f\n",
+              r.at("tremor.freq_hz"), r.at("tremor.power"), r.at("tremor.band_ratio"));
   // Angle amplitude 0.01 rad at 9 Hz: rate amplitude 0.57 rad/s per axis,
-  // mean square 0.16 (rad/s)^2 per axis; most of it in the band.
-  EXPECT_GT(r.at("tremor.power"), 0.2);
-  EXPECT_GT(r.at("tremor.band_ratio"), 0.8);
+  // mean square 0.16 (rad/s)^2 per axis, 0.48 over the three. The simulated
+  // tremor also has a second harmonic (18 Hz, a third of the angle, so 4/9
+  // of the power), outside the band: the band holds 1 / (1 + 4/9) = 69%.
+  EXPECT_NEAR(r.at("tremor.power"), 0.48, 0.03);
+  EXPECT_NEAR(r.at("tremor.band_ratio"), 0.69, 0.03);
 }
 
 TEST(TremorPlugin, AHundredHertzStreamFoldsVibrationIntoTheTremorBand) {
@@ -221,8 +230,12 @@ TEST(TremorPlugin, AHundredHertzStreamFoldsVibrationIntoTheTremorBand) {
   const sim::Scenario sc = still_hand_with(91.0, 0.001);
   const auto fast = run_plugin("tremor", {}, sc, 1000.0, 4.0);
   const auto slow = run_plugin("tremor", {}, sc, 100.0, 4.0);
-  EXPECT_LT(fast.at("tremor.band_ratio"), 0.05);
-  EXPECT_GT(slow.at("tremor.band_ratio"), 0.8);
+  std::printf("91 Hz vibration: at 1 kHz band ratio %.4f, power %.2e; at 100 Hz %.3f Hz, band "
+              "ratio %.3f, power %.3f\n",
+              fast.at("tremor.band_ratio"), fast.at("tremor.power"), slow.at("tremor.freq_hz"),
+              slow.at("tremor.band_ratio"), slow.at("tremor.power"));
+  EXPECT_LT(fast.at("tremor.band_ratio"), 0.02);
+  EXPECT_GT(slow.at("tremor.band_ratio"), 0.6);  // the harmonic folds to 18 Hz, as for a tremor
   EXPECT_NEAR(slow.at("tremor.freq_hz"), 9.0, 0.15);
   EXPECT_GT(slow.at("tremor.power"), 100.0 * fast.at("tremor.power"));
   // A genuine 9 Hz tremor is below 50 Hz and seen at 100 Hz too; what 100 Hz
@@ -239,6 +252,9 @@ TEST(CadencePlugin, WalkingScenarioCadenceMatchesTheGaitModel) {
   for (const std::size_t node : {std::size_t{2}, std::size_t{3}}) {  // shank_r, foot_r
     const auto r = run_plugin("cadence", {}, sc, 1000.0, 0.0, node);
     ASSERT_TRUE(r.count("cadence.steps_per_min")) << sc.nodes[node].name;
+    std::printf("cadence %s: %.1f steps/min (gait model %.1f), %.0f steps\n",
+                sc.nodes[node].name.c_str(), r.at("cadence.steps_per_min"), expected,
+                r.at("cadence.steps"));
     EXPECT_NEAR(r.at("cadence.steps_per_min"), expected, 3.0) << sc.nodes[node].name;
     // About 20 s of gait after the rest and the ramp: ~36-40 steps.
     EXPECT_GT(r.at("cadence.steps"), 32.0) << sc.nodes[node].name;
