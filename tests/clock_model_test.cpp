@@ -24,8 +24,8 @@ struct TrueClock {
 
 // Feeds `n` observations `step_ns` apart with exponential delays of mean
 // `mean_delay_ns`; returns the largest mapping error over the last half.
-double run(ClockModel& m, const TrueClock& clock, std::int64_t start, std::int64_t step_ns,
-           int n, double mean_delay_ns, std::uint32_t seed) {
+double run(ClockModel& m, const TrueClock& clock, std::int64_t start, std::int64_t step_ns, int n,
+           double mean_delay_ns, std::uint32_t seed) {
   std::mt19937_64 rng(seed);
   std::exponential_distribution<double> delay(1.0 / mean_delay_ns);
   double worst = 0.0;
@@ -33,7 +33,8 @@ double run(ClockModel& m, const TrueClock& clock, std::int64_t start, std::int64
     const std::int64_t remote = start + step_ns * i;
     m.add(remote, clock.local(remote) + std::llround(delay(rng)));
     if (i > n / 2) {
-      worst = std::max(worst, std::abs(static_cast<double>(m.to_local(remote) - clock.local(remote))));
+      worst =
+          std::max(worst, std::abs(static_cast<double>(m.to_local(remote) - clock.local(remote))));
     }
   }
   return worst;
@@ -47,9 +48,8 @@ TEST(ClockModel, NodeClockAtOneKilohertzWithSecondsOfOffsetAndHundredPpm) {
     const double worst = run(m, clock, 5'000'000'000, 1'000'000, 10'000, 150e3, 7);
     EXPECT_LT(worst, 30e3) << "drift " << drift_ppm;  // 30 us, against 150 us of mean delay
     EXPECT_NEAR(m.drift_ppm(), drift_ppm, 3.0);
-    EXPECT_NEAR(m.offset_ns(), clock.local(5'000'000'000 + 9'999'000'000) -
-                                   (5'000'000'000 + 9'999'000'000),
-                30e3);
+    EXPECT_NEAR(m.offset_ns(),
+                clock.local(5'000'000'000 + 9'999'000'000) - (5'000'000'000 + 9'999'000'000), 30e3);
     EXPECT_EQ(m.count(), 10'000u);
     EXPECT_GT(m.residual_rms_ns(), 0.0);
     EXPECT_LT(m.residual_rms_ns(), 30e3);
@@ -127,8 +127,9 @@ TEST(ClockModel, WrappingDeviceCounterUnwrappedByTheCaller) {
     ASSERT_EQ(remote, static_cast<std::int64_t>(true_us) * 1000) << i;
     const std::int64_t local = clock.local(remote) + std::llround(delay(rng));
     m.add(remote, local);
-    if (i > 5000) worst = std::max(worst, std::abs(static_cast<double>(m.to_local(remote) -
-                                                                       clock.local(remote))));
+    if (i > 5000)
+      worst =
+          std::max(worst, std::abs(static_cast<double>(m.to_local(remote) - clock.local(remote))));
   }
   EXPECT_LT(worst, 20e3);
 }

@@ -71,8 +71,8 @@ TEST(Icm20602Driver, RoundTripOfPhysicalValuesAtEveryFullScale) {
   SimulatedIcm20602 chip;
   InvenSenseImu imu(chip, InvenSenseImu::icm20602_chip(), kNoWait);
   imu.init({});
-  const math::Vec3<double> gyr(0.5, -1.25, 2.0);     // rad/s
-  const math::Vec3<double> acc(1.0, -4.9, 9.81);     // m/s^2
+  const math::Vec3<double> gyr(0.5, -1.25, 2.0);  // rad/s
+  const math::Vec3<double> acc(1.0, -4.9, 9.81);  // m/s^2
   for (const int g : {250, 500, 1000, 2000}) {
     for (const int a : {2, 4, 8, 16}) {
       imu.configure({1000.0, g, a, 0.0, false});
@@ -104,12 +104,14 @@ TEST(Icm20602Driver, FifoDeliversEverySampleInOrderAndReportsOverflow) {
   SimulatedIcm20602 chip;
   InvenSenseImu imu(chip, InvenSenseImu::icm20602_chip(), kNoWait);
   imu.init({1000.0, 2000, 16, 0.0, true});
-  for (int i = 0; i < 50; ++i) chip.sample(math::Vec3<double>(0.01 * i, 0, 0), math::Vec3<double>(0, 0, 9.81));
+  for (int i = 0; i < 50; ++i)
+    chip.sample(math::Vec3<double>(0.01 * i, 0, 0), math::Vec3<double>(0, 0, 9.81));
   EXPECT_EQ(chip.fifo_bytes(), 50u * 14u);  // accel + temperature + gyro per sample
   FifoRead r = imu.read_fifo();
   EXPECT_FALSE(r.overflow);
   ASSERT_EQ(r.samples.size(), 50u);
-  for (int i = 0; i < 50; ++i) EXPECT_NEAR(r.samples[static_cast<std::size_t>(i)].gyr[0], 0.01 * i, 1e-3);
+  for (int i = 0; i < 50; ++i)
+    EXPECT_NEAR(r.samples[static_cast<std::size_t>(i)].gyr[0], 0.01 * i, 1e-3);
   EXPECT_EQ(chip.fifo_bytes(), 0u);
   // 1008 bytes hold 72 samples; 100 overflow it.
   for (int i = 0; i < 100; ++i) chip.sample(math::Vec3<double>::Zero(), math::Vec3<double>::Zero());
@@ -137,18 +139,26 @@ TEST(Icm20602Driver, WrongIdentityAndBadSettingsGiveClearErrors) {
 
   SimulatedIcm20602 good;
   InvenSenseImu ok(good, InvenSenseImu::icm20602_chip(), kNoWait);
-  EXPECT_NE(error_of([&] { ok.init({300.0, 2000, 16, 0.0, false}); }).find("1000 / n"),
+  EXPECT_NE(error_of([&] {
+              ok.init({300.0, 2000, 16, 0.0, false});
+            }).find("1000 / n"),
             std::string::npos);
-  EXPECT_NE(error_of([&] { ok.init({1000.0, 3000, 16, 0.0, false}); }).find("250, 500"),
+  EXPECT_NE(error_of([&] {
+              ok.init({1000.0, 3000, 16, 0.0, false});
+            }).find("250, 500"),
             std::string::npos);
-  EXPECT_NE(error_of([&] { ok.init({1000.0, 2000, 3, 0.0, false}); }).find("2, 4, 8 or 16"),
+  EXPECT_NE(error_of([&] {
+              ok.init({1000.0, 2000, 3, 0.0, false});
+            }).find("2, 4, 8 or 16"),
             std::string::npos);
   // A bus that drops writes is caught by the read-back.
   SimulatedIcm20602 deaf;
   InvenSenseImu d(deaf, InvenSenseImu::icm20602_chip(), kNoWait);
   d.init({});
   deaf.set_ignore_writes(true);
-  EXPECT_NE(error_of([&] { d.configure({1000.0, 250, 2, 0.0, false}); }).find("did not stick"),
+  EXPECT_NE(error_of([&] {
+              d.configure({1000.0, 250, 2, 0.0, false});
+            }).find("did not stick"),
             std::string::npos);
 }
 
@@ -200,10 +210,10 @@ TEST(Mpu9150Driver, WrongAk8975Identity) {
 }
 
 TEST(Mmc3416Driver, ResolutionModesSetResetOffsetAndIdentity) {
-  EXPECT_EQ(Mmc3416::mode_for_rate(100.0), 0);   // 7.92 ms fits 10 ms
-  EXPECT_EQ(Mmc3416::mode_for_rate(200.0), 1);   // 4.08 ms
-  EXPECT_EQ(Mmc3416::mode_for_rate(250.0), 2);   // 14 bit, 2.16 ms
-  EXPECT_EQ(Mmc3416::mode_for_rate(500.0), 3);   // 12 bit, 1.2 ms
+  EXPECT_EQ(Mmc3416::mode_for_rate(100.0), 0);  // 7.92 ms fits 10 ms
+  EXPECT_EQ(Mmc3416::mode_for_rate(200.0), 1);  // 4.08 ms
+  EXPECT_EQ(Mmc3416::mode_for_rate(250.0), 2);  // 14 bit, 2.16 ms
+  EXPECT_EQ(Mmc3416::mode_for_rate(500.0), 3);  // 12 bit, 1.2 ms
   EXPECT_THROW(Mmc3416::mode_for_rate(1000.0), std::invalid_argument);
 
   const math::Vec3<double> offset(3.0, -2.0, 1.5);

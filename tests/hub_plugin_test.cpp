@@ -5,12 +5,12 @@
 // two example plugins find in simulated data.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <unistd.h>
 #include <string>
 #include <vector>
 
@@ -230,10 +230,11 @@ TEST(TremorPlugin, AHundredHertzStreamFoldsVibrationIntoTheTremorBand) {
   const sim::Scenario sc = still_hand_with(91.0, 0.001);
   const auto fast = run_plugin("tremor", {}, sc, 1000.0, 4.0);
   const auto slow = run_plugin("tremor", {}, sc, 100.0, 4.0);
-  std::printf("91 Hz vibration: at 1 kHz band ratio %.4f, power %.2e; at 100 Hz %.3f Hz, band "
-              "ratio %.3f, power %.3f\n",
-              fast.at("tremor.band_ratio"), fast.at("tremor.power"), slow.at("tremor.freq_hz"),
-              slow.at("tremor.band_ratio"), slow.at("tremor.power"));
+  std::printf(
+      "91 Hz vibration: at 1 kHz band ratio %.4f, power %.2e; at 100 Hz %.3f Hz, band "
+      "ratio %.3f, power %.3f\n",
+      fast.at("tremor.band_ratio"), fast.at("tremor.power"), slow.at("tremor.freq_hz"),
+      slow.at("tremor.band_ratio"), slow.at("tremor.power"));
   EXPECT_LT(fast.at("tremor.band_ratio"), 0.02);
   EXPECT_GT(slow.at("tremor.band_ratio"), 0.6);  // the harmonic folds to 18 Hz, as for a tremor
   EXPECT_NEAR(slow.at("tremor.freq_hz"), 9.0, 0.15);

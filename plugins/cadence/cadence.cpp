@@ -34,10 +34,9 @@ void* create(const char* config, size_t node_count, double rate_hz, char* err, s
   try {
     std::map<std::string, double> cfg;
     std::string error;
-    if (!mimu_plugin::parse_flat_config(config,
-                                        {"node", "lowpass_hz", "threshold_rad_s",
-                                         "min_interval_s", "steps_per_peak"},
-                                        cfg, error)) {
+    if (!mimu_plugin::parse_flat_config(
+            config, {"node", "lowpass_hz", "threshold_rad_s", "min_interval_s", "steps_per_peak"},
+            cfg, error)) {
       mimu_plugin::set_error(err, err_size, error);
       return nullptr;
     }
@@ -50,8 +49,8 @@ void* create(const char* config, size_t node_count, double rate_hz, char* err, s
     inst->node = static_cast<int>(mimu_plugin::get(cfg, "node", -1.0));
     if (inst->node < -1 || inst->node >= static_cast<int>(node_count)) {
       mimu_plugin::set_error(err, err_size,
-                             "config: node " + std::to_string(inst->node) + " is not in the chain (" +
-                                 std::to_string(node_count) + " nodes)");
+                             "config: node " + std::to_string(inst->node) +
+                                 " is not in the chain (" + std::to_string(node_count) + " nodes)");
       return nullptr;
     }
     if (!(rate_hz > 0.0) || !(s.lowpass_hz > 0.0) || s.lowpass_hz >= 0.5 * rate_hz ||
@@ -83,8 +82,7 @@ int on_frame(void* instance, const mimu_plugin_frame* frame, mimu_plugin_emit_fn
       if (!inst->nodes[i].add(n.gyr, t)) continue;
       const auto node = static_cast<int32_t>(i);
       const mimu_plugin_channel steps{"cadence.steps", node, inst->nodes[i].steps()};
-      const mimu_plugin_channel rate{"cadence.steps_per_min", node,
-                                     inst->nodes[i].steps_per_min()};
+      const mimu_plugin_channel rate{"cadence.steps_per_min", node, inst->nodes[i].steps_per_min()};
       emit(emit_ctx, &steps);
       emit(emit_ctx, &rate);
     }

@@ -34,9 +34,8 @@ void* create(const char* config, size_t node_count, double rate_hz, char* err, s
   try {
     std::map<std::string, double> cfg;
     std::string error;
-    if (!mimu_plugin::parse_flat_config(config,
-                                        {"window_s", "hop_s", "f_min_hz", "f_max_hz", "step_hz"},
-                                        cfg, error)) {
+    if (!mimu_plugin::parse_flat_config(
+            config, {"window_s", "hop_s", "f_min_hz", "f_max_hz", "step_hz"}, cfg, error)) {
       mimu_plugin::set_error(err, err_size, error);
       return nullptr;
     }

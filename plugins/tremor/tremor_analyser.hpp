@@ -23,9 +23,9 @@ struct TremorSettings {
 };
 
 struct TremorResult {
-  double freq_hz = 0.0;     // dominant frequency in the band
-  double power = 0.0;       // (rad/s)^2 in the band, summed over the axes
-  double total_power = 0.0; // (rad/s)^2 of the whole window (variance), summed over axes
+  double freq_hz = 0.0;      // dominant frequency in the band
+  double power = 0.0;        // (rad/s)^2 in the band, summed over the axes
+  double total_power = 0.0;  // (rad/s)^2 of the whole window (variance), summed over axes
   double band_ratio() const { return total_power > 0.0 ? power / total_power : 0.0; }
 };
 

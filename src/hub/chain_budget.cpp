@@ -72,9 +72,8 @@ std::string ChainBudget::summary() const {
   return fmt::format(
       "{} nodes at {:g} Hz: {} chain(s) ({} bridge(s)), {} nodes on the busiest, payload "
       "{:.3f} Mbit/s, tick {:.1f} us, utilisation {:.1f}% ({:.1f}% of it overhead), {}",
-      nodes, rate_hz, chains, bridges, nodes_per_chain, payload_bit_rate * 1e-6,
-      tick_time_s * 1e6, utilisation * 100.0, overhead_fraction * 100.0,
-      fits ? "fits" : "does not fit");
+      nodes, rate_hz, chains, bridges, nodes_per_chain, payload_bit_rate * 1e-6, tick_time_s * 1e6,
+      utilisation * 100.0, overhead_fraction * 100.0, fits ? "fits" : "does not fit");
 }
 
 }  // namespace mimu::hub

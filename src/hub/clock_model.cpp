@@ -86,8 +86,8 @@ void ClockModel::refit() {
     for (std::size_t i = 0; i < pts.size(); ++i)
       res[i] = std::abs(pts[i].y - (l.intercept + l.slope * pts[i].x));
     std::vector<double> sorted = res;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
-                     sorted.end());
+    std::nth_element(sorted.begin(),
+                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
     const double mad = sorted[sorted.size() / 2];
     const double limit = 5.0 * 1.4826 * mad + 1.0;  // +1 ns: a perfect fit rejects nothing
     std::vector<Point> kept;
@@ -145,9 +145,9 @@ std::int64_t TimestampUnwrapper::unwrap(std::uint64_t raw) {
   // forward is progress (possibly across a wrap), more is a step back.
   const std::uint64_t step = (raw - last_) & mask_;
   const std::uint64_t half = (mask_ >> 1) + 1;
-  const std::int64_t signed_step = step < half ? static_cast<std::int64_t>(step)
-                                               : static_cast<std::int64_t>(step) -
-                                                     static_cast<std::int64_t>(mask_) - 1;
+  const std::int64_t signed_step =
+      step < half ? static_cast<std::int64_t>(step)
+                  : static_cast<std::int64_t>(step) - static_cast<std::int64_t>(mask_) - 1;
   ticks_ += signed_step;
   last_ = raw;
   return ticks_ * tick_ns_;

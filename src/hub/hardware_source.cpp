@@ -139,7 +139,8 @@ bool HardwareChainSource::supports_rate(double hz) const {
 
 void HardwareChainSource::set_rate(double hz) {
   if (!supports_rate(hz))
-    throw std::invalid_argument(fmt::format("hardware chain: {} Hz is not one of 100, 200, 500, 1000", hz));
+    throw std::invalid_argument(
+        fmt::format("hardware chain: {} Hz is not one of 100, 200, 500, 1000", hz));
   for (auto& d : devices_) d->configure(hz);
   rate_hz_ = hz;
 }
@@ -190,9 +191,8 @@ std::unique_ptr<SimulatedHardwareChain> make_simulated_hardware_chain(const sim:
     if (improved) {
       chain->icm.push_back(std::make_unique<SimulatedIcm20602>());
       chain->mmc.push_back(std::make_unique<SimulatedMmc3416>());
-      devices.push_back(std::make_unique<Icm20602Node>(info, *chain->icm.back(),
-                                                       *chain->mmc.back(), base,
-                                                       opt.mag_rate_hz, no_wait));
+      devices.push_back(std::make_unique<Icm20602Node>(info, *chain->icm.back(), *chain->mmc.back(),
+                                                       base, opt.mag_rate_hz, no_wait));
     } else {
       chain->mpu.push_back(std::make_unique<SimulatedMpu9150>());
       devices.push_back(std::make_unique<Mpu9150Node>(
@@ -203,8 +203,8 @@ std::unique_ptr<SimulatedHardwareChain> make_simulated_hardware_chain(const sim:
   const double sim_rate = opt.rate_hz;
   auto feed = [c, improved, sim_rate](std::uint64_t tick, double rate_hz) {
     // The sample of the simulated session nearest the tick's time.
-    const auto k = static_cast<std::size_t>(
-        std::llround(static_cast<double>(tick) * sim_rate / rate_hz));
+    const auto k =
+        static_cast<std::size_t>(std::llround(static_cast<double>(tick) * sim_rate / rate_hz));
     for (std::size_t i = 0; i < c->truth.size(); ++i) {
       const sim::NodeOutput& o = c->truth[i];
       if (k >= o.gyr.size()) throw std::out_of_range("simulated session ended");

@@ -19,10 +19,14 @@ Delay sleeping_delay() {
 
 int gyro_fs_code(int range_dps) {
   switch (range_dps) {
-    case 250: return 0;
-    case 500: return 1;
-    case 1000: return 2;
-    case 2000: return 3;
+    case 250:
+      return 0;
+    case 500:
+      return 1;
+    case 1000:
+      return 2;
+    case 2000:
+      return 3;
     default:
       throw std::invalid_argument(
           fmt::format("gyroscope range {} dps: choose 250, 500, 1000 or 2000", range_dps));
@@ -31,10 +35,14 @@ int gyro_fs_code(int range_dps) {
 
 int accel_fs_code(int range_g) {
   switch (range_g) {
-    case 2: return 0;
-    case 4: return 1;
-    case 8: return 2;
-    case 16: return 3;
+    case 2:
+      return 0;
+    case 4:
+      return 1;
+    case 8:
+      return 2;
+    case 16:
+      return 3;
     default:
       throw std::invalid_argument(
           fmt::format("accelerometer range {} g: choose 2, 4, 8 or 16", range_g));
@@ -115,9 +123,9 @@ void InvenSenseImu::configure(const ImuConfig& c) {
   const double divisor = 1000.0 / c.rate_hz;
   const long n = std::lround(divisor);
   if (!(c.rate_hz > 0.0) || n < 1 || n > 256 || std::abs(divisor - static_cast<double>(n)) > 1e-9)
-    throw std::invalid_argument(fmt::format(
-        "{}: rate {} Hz: must be 1000 / n Hz for n = 1..256 (1000, 500, 200, 100, ...)", chip_.name,
-        c.rate_hz));
+    throw std::invalid_argument(
+        fmt::format("{}: rate {} Hz: must be 1000 / n Hz for n = 1..256 (1000, 500, 200, 100, ...)",
+                    chip_.name, c.rate_hz));
   // Widest bandwidth that does not alias: below half the output rate.
   const DlpfSetting* dlpf = nullptr;
   for (const auto& d : chip_.dlpf) {
@@ -130,7 +138,8 @@ void InvenSenseImu::configure(const ImuConfig& c) {
   }
   if (dlpf == nullptr) {
     std::string options;
-    for (const auto& d : chip_.dlpf) options += fmt::format("{}{:g}", options.empty() ? "" : ", ", d.gyro_bandwidth_hz);
+    for (const auto& d : chip_.dlpf)
+      options += fmt::format("{}{:g}", options.empty() ? "" : ", ", d.gyro_bandwidth_hz);
     throw std::invalid_argument(fmt::format("{}: no low-pass bandwidth {:g} Hz (choose {})",
                                             chip_.name, c.dlpf_hz, options));
   }
@@ -187,7 +196,8 @@ ImuSample InvenSenseImu::read() {
 
 FifoRead InvenSenseImu::read_fifo() {
   if (!config_.fifo)
-    throw std::logic_error(fmt::format("{}: read_fifo() without fifo in the configuration", chip_.name));
+    throw std::logic_error(
+        fmt::format("{}: read_fifo() without fifo in the configuration", chip_.name));
   FifoRead out;
   out.overflow = (bus_.read_u8(r::kIntStatus) & r::kIntFifoOverflow) != 0;
   std::array<std::uint8_t, 2> cnt{};
@@ -199,7 +209,8 @@ FifoRead InvenSenseImu::read_fifo() {
   const std::size_t packets = count / kPacketSize;
   std::vector<std::uint8_t> bytes(packets * kPacketSize);
   if (!bytes.empty()) bus_.read(r::kFifoRw, bytes);
-  for (std::size_t i = 0; i < packets; ++i) out.samples.push_back(decode(bytes.data() + i * kPacketSize));
+  for (std::size_t i = 0; i < packets; ++i)
+    out.samples.push_back(decode(bytes.data() + i * kPacketSize));
   if (out.overflow) {
     // Lost samples break the sample clock: start the FIFO again, aligned.
     bus_.write_u8(r::kUserCtrl, r::kUserFifoReset);

@@ -16,21 +16,22 @@ namespace mimu::hub {
 LinuxI2cBus::LinuxI2cBus(std::string device, std::uint8_t address)
     : device_(std::move(device)), address_(address) {
   if (address > 0x7F)
-    throw DeviceError(fmt::format("{}: I2C address 0x{:02x} is not a 7-bit address", device_,
-                                  address));
+    throw DeviceError(
+        fmt::format("{}: I2C address 0x{:02x} is not a 7-bit address", device_, address));
   fd_ = ::open(device_.c_str(), O_RDWR | O_CLOEXEC);
   if (fd_ < 0) {
     const int e = errno;
-    throw DeviceError(fmt::format(
-        "{}: cannot open I2C adapter for address 0x{:02x}: {}{}", device_, address,
-        std::strerror(e), e == ENOENT ? " (is the i2c-dev module loaded and the bus enabled?)" : ""));
+    throw DeviceError(
+        fmt::format("{}: cannot open I2C adapter for address 0x{:02x}: {}{}", device_, address,
+                    std::strerror(e),
+                    e == ENOENT ? " (is the i2c-dev module loaded and the bus enabled?)" : ""));
   }
   if (::ioctl(fd_, I2C_SLAVE, static_cast<unsigned long>(address)) < 0) {
     const int e = errno;
     ::close(fd_);
     fd_ = -1;
-    throw DeviceError(fmt::format("{}: cannot select address 0x{:02x}: {}", device_, address,
-                                  std::strerror(e)));
+    throw DeviceError(
+        fmt::format("{}: cannot select address 0x{:02x}: {}", device_, address, std::strerror(e)));
   }
 }
 

@@ -63,9 +63,9 @@ int Mmc3416::mode_for_rate(double rate_hz) {
 void Mmc3416::init(double rate_hz) {
   const std::uint8_t id = bus_.read_u8(mmc::kProductId);
   if (id != mmc::kProductIdValue)
-    throw DeviceError(fmt::format(
-        "MMC3416 on {}: product id (0x{:02x}) is 0x{:02x}, expected 0x{:02x}", bus_.describe(),
-        mmc::kProductId, id, mmc::kProductIdValue));
+    throw DeviceError(
+        fmt::format("MMC3416 on {}: product id (0x{:02x}) is 0x{:02x}, expected 0x{:02x}",
+                    bus_.describe(), mmc::kProductId, id, mmc::kProductIdValue));
   mode_ = mode_for_rate(rate_hz);
   bus_.write_u8(mmc::kCtrl1, mmc::kSwReset);
   delay_(std::chrono::milliseconds(5));

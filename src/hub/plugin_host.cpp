@@ -48,8 +48,8 @@ extern "C" void emit_value(void* ctx, const mimu_plugin_channel* ch) {
     return;
   }
   if (ch->node < -1 || ch->node >= static_cast<std::int64_t>(c->node_count)) {
-    c->error = fmt::format("emitted channel '{}' for node {}, but the chain has {} nodes",
-                           ch->name, ch->node, c->node_count);
+    c->error = fmt::format("emitted channel '{}' for node {}, but the chain has {} nodes", ch->name,
+                           ch->node, c->node_count);
     return;
   }
   try {
@@ -120,17 +120,18 @@ fs::path PluginHost::find(const std::string& name) const {
       // A symbolic link must not lead out of the allowed folder.
       const fs::path canon = fs::canonical(candidate, ec);
       if (ec || !inside(canon, canon_dir)) {
-        throw std::runtime_error(fmt::format(
-            "plugin '{}': refused: {} resolves outside the plugin folder {}", name,
-            candidate.string(), canon_dir.string()));
+        throw std::runtime_error(
+            fmt::format("plugin '{}': refused: {} resolves outside the plugin folder {}", name,
+                        candidate.string(), canon_dir.string()));
       }
       return canon;
     }
   }
   std::string where;
   for (const fs::path& d : dirs_) where += (where.empty() ? "" : ", ") + d.string();
-  throw std::runtime_error(fmt::format("plugin '{}': not found (looked for lib{}.so and {}.so in {})",
-                                       name, name, name, where.empty() ? "no folder" : where));
+  throw std::runtime_error(
+      fmt::format("plugin '{}': not found (looked for lib{}.so and {}.so in {})", name, name, name,
+                  where.empty() ? "no folder" : where));
 }
 
 PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& config,
@@ -147,9 +148,9 @@ PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& confi
   }
   void* sym = dlsym(p->handle, "mimu_plugin_entry");
   if (sym == nullptr) {
-    throw std::runtime_error(fmt::format(
-        "plugin '{}': {} does not export mimu_plugin_entry (is it a mimu plugin?)", name,
-        path.string()));
+    throw std::runtime_error(
+        fmt::format("plugin '{}': {} does not export mimu_plugin_entry (is it a mimu plugin?)",
+                    name, path.string()));
   }
   // POSIX guarantees that a data pointer from dlsym converts to a function pointer.
   mimu_plugin_entry_fn entry = nullptr;
@@ -165,8 +166,8 @@ PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& confi
     throw std::runtime_error(fmt::format("plugin '{}': mimu_plugin_entry returned NULL", name));
   }
   if (api->abi_version != MIMU_PLUGIN_ABI_VERSION) {
-    throw std::runtime_error(fmt::format("plugin '{}': ABI version {}, but this hub speaks {}", name,
-                                         api->abi_version, MIMU_PLUGIN_ABI_VERSION));
+    throw std::runtime_error(fmt::format("plugin '{}': ABI version {}, but this hub speaks {}",
+                                         name, api->abi_version, MIMU_PLUGIN_ABI_VERSION));
   }
   if (api->name == nullptr || api->version == nullptr || api->create == nullptr ||
       api->on_frame == nullptr || api->destroy == nullptr) {

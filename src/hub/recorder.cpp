@@ -53,8 +53,8 @@ class Column {
     h5::Handle space = h5::space_handle(H5Screate_simple(rank, dims, max));
     h5::Handle dcpl = h5::plist_handle(H5Pcreate(H5P_DATASET_CREATE));
     if (space.valid() && dcpl.valid() && H5Pset_chunk(dcpl.get(), rank, chunk) >= 0)
-      id_ = h5::dataset_handle(H5Dcreate2(parent, name.c_str(), file_type, space.get(),
-                                          H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
+      id_ = h5::dataset_handle(H5Dcreate2(parent, name.c_str(), file_type, space.get(), H5P_DEFAULT,
+                                          dcpl.get(), H5P_DEFAULT));
     if (!id_.valid()) fail("cannot create");
   }
 
@@ -115,7 +115,8 @@ void string_attribute(const std::string& path, hid_t obj, const std::string& nam
     ok = attr.valid() && H5Awrite(attr.get(), type.get(), &text) >= 0;
   }
   if (!ok)
-    throw IoError(fmt::format("{}: attribute '{}': cannot write{}", path, name, h5::error_suffix()));
+    throw IoError(
+        fmt::format("{}: attribute '{}': cannot write{}", path, name, h5::error_suffix()));
 }
 
 void number_attribute(const std::string& path, hid_t obj, const std::string& name, double value) {
@@ -125,7 +126,8 @@ void number_attribute(const std::string& path, hid_t obj, const std::string& nam
     attr = h5::attr_handle(
         H5Acreate2(obj, name.c_str(), H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT));
   if (!attr.valid() || H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, &value) < 0)
-    throw IoError(fmt::format("{}: attribute '{}': cannot write{}", path, name, h5::error_suffix()));
+    throw IoError(
+        fmt::format("{}: attribute '{}': cannot write{}", path, name, h5::error_suffix()));
 }
 
 struct NodeColumns {
@@ -151,10 +153,9 @@ struct Recorder::Impl {
     // SWMR needs the latest file format (HDF5 >= 1.10's chunk indexes and
     // object headers with checksums).
     h5::Handle fapl = h5::plist_handle(H5Pcreate(H5P_FILE_ACCESS));
-    if (!fapl.valid() ||
-        H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0)
-      throw IoError(fmt::format("{}: cannot set up the file access list{}", path,
-                                h5::error_suffix()));
+    if (!fapl.valid() || H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0)
+      throw IoError(
+          fmt::format("{}: cannot set up the file access list{}", path, h5::error_suffix()));
     file = h5::file_handle(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()));
     if (!file.valid())
       throw IoError(fmt::format("{}: cannot create HDF5 file{}", path, h5::error_suffix()));
@@ -171,11 +172,11 @@ struct Recorder::Impl {
     root.emplace_back(path, f, "rate_hz", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 8, 0);
     for (std::size_t i = 0; i < opt.nodes.size(); ++i) {
       NodeColumns nc;
-      nc.group = h5::group_handle(
-          H5Gcreate2(f, groups[i].c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+      nc.group =
+          h5::group_handle(H5Gcreate2(f, groups[i].c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
       if (!nc.group.valid())
-        throw IoError(fmt::format("{}: group '{}': cannot create{}", path, groups[i],
-                                  h5::error_suffix()));
+        throw IoError(
+            fmt::format("{}: group '{}': cannot create{}", path, groups[i], h5::error_suffix()));
       const hid_t g = nc.group.get();
       const NodeInfo& n = opt.nodes[i];
       string_attribute(path, g, "name", n.name);
@@ -200,8 +201,7 @@ struct Recorder::Impl {
     // From here on no object may be created: the file is a consistent HDF5
     // file after every flush.
     if (H5Fstart_swmr_write(f) < 0)
-      throw IoError(
-          fmt::format("{}: cannot start SWMR writing{}", path, h5::error_suffix()));
+      throw IoError(fmt::format("{}: cannot start SWMR writing{}", path, h5::error_suffix()));
   }
 
   void push(const Frame& fr) {

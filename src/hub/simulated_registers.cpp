@@ -112,7 +112,7 @@ void SimulatedInvenSense::sample(const math::Vec3<double>& gyr, const math::Vec3
   const int gfs = (regs_[r::kGyroConfig] >> 3) & 3;
   const int afs = (regs_[r::kAccelConfig] >> 3) & 3;
   const double g_lsb = gyro_lsb_per_dps(gfs) * 180.0 / std::numbers::pi;  // per rad/s
-  const double a_lsb = accel_lsb_per_g(afs) / kStandardGravity;            // per m/s^2
+  const double a_lsb = accel_lsb_per_g(afs) / kStandardGravity;           // per m/s^2
   std::array<std::uint8_t, 14> p{};
   auto put = [&](int at, std::int16_t v) {
     p[static_cast<std::size_t>(at)] = static_cast<std::uint8_t>((v >> 8) & 0xFF);
@@ -172,8 +172,8 @@ SimulatedAk8975::SimulatedAk8975(std::string describe, std::array<std::uint8_t, 
 
 void SimulatedAk8975::write(std::uint8_t reg, std::span<const std::uint8_t> data) {
   if (!reachable_)
-    throw DeviceError(fmt::format("{}: no acknowledge (is the MPU-9150's I2C bypass enabled?)",
-                                  describe_));
+    throw DeviceError(
+        fmt::format("{}: no acknowledge (is the MPU-9150's I2C bypass enabled?)", describe_));
   for (std::size_t i = 0; i < data.size(); ++i) {
     const auto a = static_cast<std::size_t>(reg + i);
     if (a != reg::ak8975::kCntl) continue;  // CNTL is the only register the drivers write
@@ -187,7 +187,8 @@ void SimulatedAk8975::measure() {
   ++measurements_;
   bool overflow = false;
   for (int i = 0; i < 3; ++i) {
-    const double adj = (static_cast<double>(asa_[static_cast<std::size_t>(i)]) - 128.0) * 0.5 / 128.0 + 1.0;
+    const double adj =
+        (static_cast<double>(asa_[static_cast<std::size_t>(i)]) - 128.0) * 0.5 / 128.0 + 1.0;
     long c = std::lround(field_[i] / (ak::kMicroteslaPerLsb * adj));
     if (c > 4095 || c < -4096) overflow = true;
     c = std::clamp(c, -4096L, 4095L);
@@ -204,8 +205,8 @@ void SimulatedAk8975::measure() {
 void SimulatedAk8975::read(std::uint8_t reg, std::span<std::uint8_t> out) {
   namespace ak = reg::ak8975;
   if (!reachable_)
-    throw DeviceError(fmt::format("{}: no acknowledge (is the MPU-9150's I2C bypass enabled?)",
-                                  describe_));
+    throw DeviceError(
+        fmt::format("{}: no acknowledge (is the MPU-9150's I2C bypass enabled?)", describe_));
   const bool fuse = regs_[ak::kCntl] == ak::kModeFuseRom;
   for (std::size_t i = 0; i < out.size(); ++i) {
     const auto a = static_cast<std::size_t>(reg + i);

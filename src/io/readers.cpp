@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <fmt/ranges.h>
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -15,13 +16,12 @@
 #include <fstream>
 #include <initializer_list>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
 #include <string_view>
-#include <utility>
-#include <nlohmann/json.hpp>
-#include <fmt/ranges.h>
 #include <system_error>
+#include <utility>
 
 #include "hdf5_util.hpp"
 
@@ -85,8 +85,8 @@ class Hdf5Reader {
       // A hub recording still being written, or whose writer was killed, is
       // marked as open for SWMR writing; SWMR-read access opens it (and sees
       // every row up to the writer's last flush).
-      file_ = h5::file_handle(
-          H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT));
+      file_ =
+          h5::file_handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT));
       if (!file_.valid())
         fail_file(fmt::format("cannot open as HDF5 (truncated or corrupt?){}", first));
     }
@@ -362,7 +362,7 @@ class Hdf5Reader {
  private:
   std::string path_;
   h5::Handle file_;
-  h5::Handle root_;  // declared after file_, so closed before it
+  h5::Handle root_;     // declared after file_, so closed before it
   std::string prefix_;  // "" or "<group>/" for messages
 };
 
@@ -700,9 +700,10 @@ std::string pick_node(const Hdf5Reader& f, const std::string& file, const std::s
       std::from_chars(selector.data(), selector.data() + selector.size(), index);
   if (err == std::errc() && end == selector.data() + selector.size() && index < nodes.size())
     return nodes[index];
-  throw IoError(fmt::format("{}: no node '{}' in this hub recording; nodes: {} (or an index "
-                            "0..{})",
-                            file, selector, fmt::join(nodes, ", "), nodes.size() - 1));
+  throw IoError(
+      fmt::format("{}: no node '{}' in this hub recording; nodes: {} (or an index "
+                  "0..{})",
+                  file, selector, fmt::join(nodes, ", "), nodes.size() - 1));
 }
 
 }  // namespace
@@ -710,8 +711,7 @@ std::string pick_node(const Hdf5Reader& f, const std::string& file, const std::s
 bool is_hub_recording(const std::string& path) {
   const h5::Session session;
   const Hdf5Reader f(split_node_selector(path).first);
-  return f.has_attribute("format") &&
-         f.read_string_attribute("format") == "mimu-hub-recording";
+  return f.has_attribute("format") && f.read_string_attribute("format") == "mimu-hub-recording";
 }
 
 std::vector<std::string> hub_recording_nodes(const std::string& path) {
@@ -729,14 +729,15 @@ Recording read_broad_hdf5(const std::string& path_and_node) {
   Hdf5Reader f(path);
   Recording rec;
   rec.source = path_and_node;
-  const bool hub = f.has_attribute("format") &&
-                   f.read_string_attribute("format") == "mimu-hub-recording";
+  const bool hub =
+      f.has_attribute("format") && f.read_string_attribute("format") == "mimu-hub-recording";
   if (hub) {
     f.enter_group(pick_node(f, path, selector));
   } else if (!selector.empty()) {
-    f.fail_file(fmt::format("'#{}' selects a node, but this is not a hub recording (a BROAD file "
-                            "holds one node)",
-                            selector));
+    f.fail_file(
+        fmt::format("'#{}' selects a node, but this is not a hub recording (a BROAD file "
+                    "holds one node)",
+                    selector));
   }
 
   rec.gyr = f.read_rows<3>("imu_gyr", 0, "");

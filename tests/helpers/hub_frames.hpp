@@ -14,7 +14,8 @@ namespace mimu::hub::testing {
 inline std::vector<NodeInfo> test_nodes(std::size_t n) {
   std::vector<NodeInfo> out;
   for (std::size_t i = 0; i < n; ++i)
-    out.push_back({"node" + std::to_string(i), "ICM-20602+MMC3416", "SN" + std::to_string(100 + i)});
+    out.push_back(
+        {"node" + std::to_string(i), "ICM-20602+MMC3416", "SN" + std::to_string(100 + i)});
   return out;
 }
 
@@ -22,7 +23,8 @@ inline Frame test_frame(std::uint64_t tick, std::size_t nodes, double rate_hz) {
   Frame f;
   f.tick = tick;
   f.rate_hz = rate_hz;
-  f.time_ns = 5'000'000'000 + static_cast<std::int64_t>(std::llround(static_cast<double>(tick) * 1e9 / rate_hz));
+  f.time_ns = 5'000'000'000 +
+              static_cast<std::int64_t>(std::llround(static_cast<double>(tick) * 1e9 / rate_hz));
   f.nodes.resize(nodes);
   for (std::size_t i = 0; i < nodes; ++i) {
     NodeFrame& n = f.nodes[i];
@@ -31,7 +33,8 @@ inline Frame test_frame(std::uint64_t tick, std::size_t nodes, double rate_hz) {
     // Every 97th sample of node 1 is missing; the magnetometer runs at half rate.
     n.raw.status = (i == 1 && tick % 97 == 50) ? NodeStatus::kMissing : NodeStatus::kOk;
     n.raw.counter = static_cast<std::uint16_t>(tick * 3 + i);
-    n.raw.device_time_ns = static_cast<std::int64_t>(tick) * 1'000'000 + static_cast<std::int64_t>(i);
+    n.raw.device_time_ns =
+        static_cast<std::int64_t>(tick) * 1'000'000 + static_cast<std::int64_t>(i);
     n.raw.receive_time_ns = f.time_ns + 20'000 + static_cast<std::int64_t>(tick % 13) * 1000;
     n.raw.has_mag = tick % 2 == 0;
     n.raw.gyr = math::Vec3<double>(std::sin(t * k), std::cos(t), 0.001 * static_cast<double>(tick));

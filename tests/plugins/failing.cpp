@@ -43,8 +43,8 @@ void destroy(void* instance) {
   delete static_cast<Instance*>(instance);
 }
 
-const mimu_plugin_api kApi = {MIMU_PLUGIN_ABI_VERSION, "failing", "0.1", "fails on purpose",
-                              create, on_frame, destroy};
+const mimu_plugin_api kApi = {
+    MIMU_PLUGIN_ABI_VERSION, "failing", "0.1", "fails on purpose", create, on_frame, destroy};
 
 }  // namespace
 

@@ -18,8 +18,7 @@ void* create(const char* config, size_t, double, char*, size_t) {
   return new Instance;
 }
 
-int on_frame(void* instance, const mimu_plugin_frame*, mimu_plugin_emit_fn, void*, char*,
-             size_t) {
+int on_frame(void* instance, const mimu_plugin_frame*, mimu_plugin_emit_fn, void*, char*, size_t) {
   auto* inst = static_cast<Instance*>(instance);
   if (++inst->frames == 2) throw std::runtime_error("throwing: thrown from on_frame");
   return 0;
@@ -29,8 +28,8 @@ void destroy(void* instance) {
   delete static_cast<Instance*>(instance);
 }
 
-const mimu_plugin_api kApi = {MIMU_PLUGIN_ABI_VERSION, "throwing", "0.1", "throws on purpose",
-                              create, on_frame, destroy};
+const mimu_plugin_api kApi = {
+    MIMU_PLUGIN_ABI_VERSION, "throwing", "0.1", "throws on purpose", create, on_frame, destroy};
 
 }  // namespace
 

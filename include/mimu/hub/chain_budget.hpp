@@ -20,28 +20,28 @@
 namespace mimu::hub {
 
 struct ChainLink {
-  double spi_clock_hz = 4e6;              // the paper's chain
+  double spi_clock_hz = 4e6;  // the paper's chain
   std::size_t frame_bytes = proto::kRawFrameSize;
-  std::size_t command_bytes = 2;          // sync command that starts the tick
-  double cs_setup_s = 1e-6;               // CS asserted to first clock
-  double cs_hold_s = 1e-6;                // last clock to CS released, and CS high time
-  double turnaround_s = 5e-6;             // nodes latch the sample into their shift buffers
-  double inter_frame_gap_s = 1e-6;        // per node: DMA re-arm between frames
-  std::size_t max_nodes_per_chain = 7;    // electrical fan-out and latency of one chain
-  double max_utilisation = 0.8;           // of the tick period; the rest is headroom
+  std::size_t command_bytes = 2;        // sync command that starts the tick
+  double cs_setup_s = 1e-6;             // CS asserted to first clock
+  double cs_hold_s = 1e-6;              // last clock to CS released, and CS high time
+  double turnaround_s = 5e-6;           // nodes latch the sample into their shift buffers
+  double inter_frame_gap_s = 1e-6;      // per node: DMA re-arm between frames
+  std::size_t max_nodes_per_chain = 7;  // electrical fan-out and latency of one chain
+  double max_utilisation = 0.8;         // of the tick period; the rest is headroom
 };
 
 struct ChainBudget {
   std::size_t nodes = 0;
   double rate_hz = 0.0;
-  std::size_t chains = 0;              // 1 + bridge stations
-  std::size_t bridges = 0;             // extra chains behind bridge stations
-  std::size_t nodes_per_chain = 0;     // the busiest chain
-  double payload_bit_rate = 0.0;       // nodes x rate x frame bits, all chains
-  double tick_time_s = 0.0;            // one transaction on the busiest chain
-  double utilisation = 0.0;            // tick_time x rate on the busiest chain
-  double overhead_fraction = 0.0;      // of the busiest chain's tick, not frame bits
-  bool fits = false;                   // utilisation <= max_utilisation
+  std::size_t chains = 0;           // 1 + bridge stations
+  std::size_t bridges = 0;          // extra chains behind bridge stations
+  std::size_t nodes_per_chain = 0;  // the busiest chain
+  double payload_bit_rate = 0.0;    // nodes x rate x frame bits, all chains
+  double tick_time_s = 0.0;         // one transaction on the busiest chain
+  double utilisation = 0.0;         // tick_time x rate on the busiest chain
+  double overhead_fraction = 0.0;   // of the busiest chain's tick, not frame bits
+  bool fits = false;                // utilisation <= max_utilisation
   std::string summary() const;
 };
 

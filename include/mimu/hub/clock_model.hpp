@@ -59,10 +59,10 @@ class ClockModel {
 
   Options options_;
   std::size_t count_ = 0;
-  std::int64_t ref_ = 0;     // first remote time: keeps the fit's x small
-  std::int64_t newest_ = 0;  // newest remote time seen
-  std::deque<Point> minima_;     // completed buckets' minimum-delay points
-  Point current_{0.0, 0.0};     // the minimum of the bucket being filled
+  std::int64_t ref_ = 0;      // first remote time: keeps the fit's x small
+  std::int64_t newest_ = 0;   // newest remote time seen
+  std::deque<Point> minima_;  // completed buckets' minimum-delay points
+  Point current_{0.0, 0.0};   // the minimum of the bucket being filled
   std::size_t in_current_ = 0;
   double intercept_ = 0.0;  // y at x = 0
   double slope_ = 0.0;      // dy/dx = drift

@@ -35,14 +35,14 @@ struct ImuSample {
 
 struct FifoRead {
   std::vector<ImuSample> samples;  // oldest first
-  bool overflow = false;  // the FIFO filled up and samples were lost; it has been reset
+  bool overflow = false;           // the FIFO filled up and samples were lost; it has been reset
 };
 
 /// Full-scale codes (FS_SEL / AFS_SEL), for the daisy-chain raw frame too.
-int gyro_fs_code(int range_dps);   // throws std::invalid_argument
+int gyro_fs_code(int range_dps);  // throws std::invalid_argument
 int accel_fs_code(int range_g);
-double gyro_lsb_per_dps(int code);  // 131, 65.5, 32.8, 16.4
-double accel_lsb_per_g(int code);   // 16384, 8192, 4096, 2048
+double gyro_lsb_per_dps(int code);                   // 131, 65.5, 32.8, 16.4
+double accel_lsb_per_g(int code);                    // 16384, 8192, 4096, 2048
 inline constexpr double kStandardGravity = 9.80665;  // the datasheets' g
 
 class InvenSenseImu {
@@ -56,12 +56,12 @@ class InvenSenseImu {
     std::string name;  // "MPU-9150"
     std::uint8_t who_am_i = 0;
     double temp_lsb_per_c = 340.0, temp_offset_c = 35.0;  // T = raw / lsb + offset
-    std::vector<DlpfSetting> dlpf;  // widest first
+    std::vector<DlpfSetting> dlpf;                        // widest first
     std::uint8_t fifo_enable_bits = 0;  // FIFO_EN value for accel + temperature + gyro
     std::size_t fifo_size = 1024;
-    bool has_accel_dlpf = false;     // ICM-20602: ACCEL_CONFIG2
-    bool disable_i2c = false;        // ICM-20602 on SPI: I2C_IF_DIS
-    bool enable_bypass = false;      // MPU-9150: the AK8975 on the host's I2C
+    bool has_accel_dlpf = false;  // ICM-20602: ACCEL_CONFIG2
+    bool disable_i2c = false;     // ICM-20602 on SPI: I2C_IF_DIS
+    bool enable_bypass = false;   // MPU-9150: the AK8975 on the host's I2C
   };
   static Chip mpu9150_chip();
   static Chip icm20602_chip(bool on_spi = true);

@@ -21,18 +21,18 @@ typedef struct mimu_plugin_node {
   uint8_t status;
   uint8_t has_mag;
   uint16_t counter;
-  uint32_t filter_flags;    /* mimu::fusion::SampleFlag bits of this step */
+  uint32_t filter_flags; /* mimu::fusion::SampleFlag bits of this step */
   int64_t device_time_ns;
-  double raw_gyr[3], raw_acc[3], raw_mag[3];  /* SI units, before calibration */
-  double gyr[3], acc[3], mag[3];              /* calibrated (Eq. 4-6) */
-  double quat[4];                             /* w, x, y, z: sensor to ENU */
+  double raw_gyr[3], raw_acc[3], raw_mag[3]; /* SI units, before calibration */
+  double gyr[3], acc[3], mag[3];             /* calibrated (Eq. 4-6) */
+  double quat[4];                            /* w, x, y, z: sensor to ENU */
 } mimu_plugin_node;
 
 /* One sync tick across the chain. */
 typedef struct mimu_plugin_frame {
   uint64_t tick;
-  int64_t time_ns;     /* hub time of the tick */
-  double rate_hz;      /* current node rate */
+  int64_t time_ns; /* hub time of the tick */
+  double rate_hz;  /* current node rate */
   size_t node_count;
   const mimu_plugin_node* nodes;
 } mimu_plugin_frame;

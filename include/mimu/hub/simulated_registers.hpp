@@ -34,7 +34,10 @@ class SimulatedInvenSense : public RegisterBus {
   std::size_t fifo_bytes() const { return fifo_.size(); }
   bool asleep() const;
   /// Makes WHO_AM_I answer `id` (a wrong or counterfeit chip).
-  void set_who_am_i(std::uint8_t id) { who_am_i_ = id; regs_[0x75] = id; }
+  void set_who_am_i(std::uint8_t id) {
+    who_am_i_ = id;
+    regs_[0x75] = id;
+  }
   /// Drops every register write from now on (a bus that NAKs silently).
   void set_ignore_writes(bool ignore) { ignore_writes_ = ignore; }
 
@@ -106,7 +109,8 @@ class SimulatedIcm20602 : public SimulatedInvenSense {
 class SimulatedMmc3416 : public RegisterBus {
  public:
   /// `offset_ut`: the bridge offset that SET/RESET lets the driver remove.
-  explicit SimulatedMmc3416(const math::Vec3<double>& offset_ut = math::Vec3<double>(3.0, -2.0, 1.5));
+  explicit SimulatedMmc3416(const math::Vec3<double>& offset_ut = math::Vec3<double>(3.0, -2.0,
+                                                                                     1.5));
   std::string describe() const override { return "simulated MMC3416 at I2C 0x30"; }
   void write(std::uint8_t reg, std::span<const std::uint8_t> data) override;
   void read(std::uint8_t reg, std::span<std::uint8_t> out) override;

@@ -202,8 +202,8 @@ constexpr const char* to_string(DecodeError e) {
 struct DecodeResult {
   DecodeError error = DecodeError::kNone;
   PayloadType type = PayloadType::kQuaternion;
-  Frame frame;   // a quaternion frame (type kQuaternion)
-  RawFrame raw;  // a raw-sample frame (type kRawSample)
+  Frame frame;           // a quaternion frame (type kQuaternion)
+  RawFrame raw;          // a raw-sample frame (type kRawSample)
   std::size_t size = 0;  // bytes of the frame, when the header was readable
   bool ok() const { return error == DecodeError::kNone; }
 };
