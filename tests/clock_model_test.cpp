@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <random>
 
 namespace {
@@ -46,6 +47,10 @@ TEST(ClockModel, NodeClockAtOneKilohertzWithSecondsOfOffsetAndHundredPpm) {
     const TrueClock clock{3.7e9, drift_ppm * 1e-6};
     // 10 s at 1 kHz, delays of 150 us on average (a busy hub).
     const double worst = run(m, clock, 5'000'000'000, 1'000'000, 10'000, 150e3, 7);
+    std::printf(
+        "node clock, %+.0f ppm: worst mapping error %.1f us, drift %+.2f ppm, residual "
+        "RMS %.1f us\n",
+        drift_ppm, worst * 1e-3, m.drift_ppm(), m.residual_rms_ns() * 1e-3);
     EXPECT_LT(worst, 30e3) << "drift " << drift_ppm;  // 30 us, against 150 us of mean delay
     EXPECT_NEAR(m.drift_ppm(), drift_ppm, 3.0);
     EXPECT_NEAR(m.offset_ns(),
@@ -63,6 +68,8 @@ TEST(ClockModel, TwoHubsSynchronisedToWellUnderOneMillisecond) {
   const TrueClock clock{-2.5e9, -80e-6};
   const std::int64_t epoch = 1'700'000'000'000'000'000;
   const double worst = run(m, clock, epoch, 100'000'000, 3000, 2e6, 11);
+  std::printf("two hubs: worst mapping error %.1f us, drift %+.2f ppm\n", worst * 1e-3,
+              m.drift_ppm());
   EXPECT_LT(worst, 1e6);  // the goal: < 1 ms
   EXPECT_LT(worst, 0.5e6);
   EXPECT_NEAR(m.drift_ppm(), -80.0, 5.0);

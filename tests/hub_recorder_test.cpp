@@ -222,5 +222,41 @@ TEST(Recorder, ClearErrors) {
   fs::remove_all(file.parent_path());
 }
 
+std::string run(const std::string& cmd, int& status) {
+  std::string out;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  if (p == nullptr) return out;
+  char buf[512];
+  while (std::fgets(buf, sizeof buf, p) != nullptr) out += buf;
+  status = pclose(p);
+  return out;
+}
+
+TEST(Recorder, MimuFuseReadsAHubRecordingsNode) {
+  const fs::path file = temp_file("fuse.hdf5");
+  {
+    Recorder rec({file, test_nodes(3), 1.0, {}});
+    for (std::uint64_t t = 0; t < 1500; ++t) rec.write(test_frame(t, 3, 1000.0));
+  }
+  const fs::path out = temp_file("fused.csv");
+  int status = -1;
+  const std::string cli = MIMU_CLI_PATH;
+  std::string log = run(cli + " fuse " + file.string() + "#node2 -o " + out.string(), status);
+  ASSERT_EQ(status, 0) << log;
+  const io::Recording rec = io::read_recording(file.string() + "#node2");
+  std::size_t lines = 0;
+  {
+    std::FILE* f = std::fopen(out.c_str(), "r");
+    ASSERT_NE(f, nullptr);
+    for (int c; (c = std::fgetc(f)) != EOF;) lines += c == '\n';
+    std::fclose(f);
+  }
+  EXPECT_EQ(lines, rec.size() + 1);  // header + one row per sample
+  log = run(cli + " fuse " + file.string() + "#pelvis -o " + out.string(), status);
+  EXPECT_NE(status, 0);
+  EXPECT_NE(log.find("no node 'pelvis'"), std::string::npos) << log;
+  fs::remove_all(file.parent_path());
+}
+
 }  // namespace
 }  // namespace mimu::hub

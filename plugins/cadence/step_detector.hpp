@@ -47,7 +47,7 @@ class StepDetector {
     y2_ = y1_;
     y1_ = y;
     bool stride = false;
-    // y1_ (now y) is compared with the previous two outputs: a local maximum at the middle one.
+    // prev_ is a local maximum when it rose from prev2_ and y did not rise above it.
     if (have_ >= 2 && prev_ > prev2_ && prev_ >= y) {
       const double height = prev_;
       const double t_peak = t_s - 1.0 / rate_;

@@ -26,7 +26,9 @@ struct Instance {
 
   void reset(std::size_t count, double rate) {
     rate_hz = rate;
-    nodes.assign(count, TremorAnalyser(settings, rate));
+    nodes.clear();
+    for (std::size_t i = 0; i < count; ++i)
+      nodes.emplace_back(settings, rate, static_cast<double>(i) / static_cast<double>(count));
   }
 };
 

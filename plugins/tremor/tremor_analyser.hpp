@@ -31,11 +31,15 @@ struct TremorResult {
 
 class TremorAnalyser {
  public:
-  TremorAnalyser(const TremorSettings& s, double rate_hz) : s_(s), rate_(rate_hz) {
+  /// `stagger` (0..1) delays this analyser's results by that fraction of a
+  /// hop, so that a chain's nodes do not all compute in the same tick.
+  TremorAnalyser(const TremorSettings& s, double rate_hz, double stagger = 0.0)
+      : s_(s), rate_(rate_hz) {
     n_ = static_cast<std::size_t>(std::lround(s.window_s * rate_hz));
     if (n_ < 8) n_ = 8;
     hop_ = static_cast<std::size_t>(std::lround(s.hop_s * rate_hz));
     if (hop_ < 1) hop_ = 1;
+    since_ = static_cast<std::size_t>(stagger * static_cast<double>(hop_)) % hop_;
     buf_.assign(3 * n_, 0.0);
     hann_.resize(n_);
     const double pi = std::acos(-1.0);
@@ -55,8 +59,11 @@ class TremorAnalyser {
     for (int a = 0; a < 3; ++a) buf_[3 * head_ + static_cast<std::size_t>(a)] = gyr[a];
     head_ = (head_ + 1) % n_;
     if (filled_ < n_) ++filled_;
-    if (++since_ < hop_ || filled_ < n_) return false;
+    // The hop phase runs from the first sample on, so staggered analysers
+    // stay staggered; a result needs a full window.
+    if (++since_ < hop_) return false;
     since_ = 0;
+    if (filled_ < n_) return false;
     compute();
     return true;
   }
