@@ -3,6 +3,7 @@
 # calibration (docs/body.md).
 add_library(mimu_plugin_joint_angles MODULE joint_angles_plugin.cpp)
 set_target_properties(mimu_plugin_joint_angles PROPERTIES OUTPUT_NAME joint_angles PREFIX ""
+                      LIBRARY_OUTPUT_DIRECTORY "${MIMU_PLUGIN_DIR}"
                       CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
 target_link_libraries(mimu_plugin_joint_angles PRIVATE mimu mimu_warnings)
 # Only mimu_plugin_entry leaves the module: the static library's symbols stay
