@@ -38,6 +38,29 @@ endif()
 add_subdirectory(src)
 add_subdirectory(apps/mimu)
 
+# Python module (python/, docs/python.md): on when Debian's python3-dev,
+# python3-numpy and pybind11-dev are found. Pass
+# -DPython3_EXECUTABLE=/usr/bin/python3 where another python3 comes first.
+find_package(Python3 COMPONENTS Interpreter Development NumPy)
+find_package(pybind11 CONFIG QUIET)
+if(Python3_FOUND AND pybind11_FOUND)
+  set(_mimu_python_found ON)
+else()
+  set(_mimu_python_found OFF)
+endif()
+option(MIMU_PYTHON "Build the Python module (pybind11)" ${_mimu_python_found})
+if(MIMU_PYTHON)
+  if(NOT _mimu_python_found)
+    message(FATAL_ERROR "MIMU_PYTHON is ON but Python3 (Interpreter, Development, NumPy) or "
+                        "pybind11 is missing: run scripts/install-deps.sh")
+  endif()
+  enable_testing()
+  add_subdirectory(python)
+endif()
+
+# The CMake package: find_package(mimu) in another project (docs/api.md).
+include(cmake/package.cmake)
+
 # Node firmware for the Cortex-M4F, tested under QEMU (docs/firmware.md).
 include(firmware/host.cmake)
 

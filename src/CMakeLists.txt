@@ -21,5 +21,5 @@ target_include_directories(mimu PUBLIC
 target_include_directories(mimu PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(mimu
   PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
-  PRIVATE ${HDF5_C_LIBRARIES} mimu_warnings)
+  PRIVATE hdf5::hdf5 $<BUILD_INTERFACE:mimu_warnings>)
 target_compile_definitions(mimu PRIVATE ${HDF5_C_DEFINITIONS})

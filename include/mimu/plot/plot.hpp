@@ -24,6 +24,14 @@ struct Series {
   bool dashed = false;
 };
 
+/// A shaded x interval behind a panel's series (e.g. a disturbance phase).
+/// Spans with the same label share one key entry.
+struct Span {
+  double x0 = 0, x1 = 0;
+  std::string label;              // empty: no key entry
+  std::string color = "#f4c7c3";  // fill colour
+};
+
 /// One panel: axes, labels and its series.
 struct Panel {
   std::string title, xlabel, ylabel;
@@ -31,6 +39,13 @@ struct Panel {
   std::vector<Series> series;
   // Fixed axis ranges; equal bounds (the default) mean automatic.
   double x_min = 0, x_max = 0, y_min = 0, y_max = 0;
+  std::vector<Span> spans;
+  /// Small panels drawn on top of this one (as the error insets of the
+  /// paper's Figs. 10-12), placed by inset_box; insets of insets are ignored.
+  std::vector<Panel> insets;
+  /// For an inset: left, bottom, width, height as fractions of the parent
+  /// panel's area.
+  double inset_box[4] = {0.60, 0.55, 0.30, 0.38};
 };
 
 /// A figure of panels stacked vertically (one column), sharing nothing.

@@ -1,0 +1,251 @@
+// The orientation filters: any registry filter by name with its parameters
+// as a dict, per-sample update and batch update over N x 3 arrays, and the
+// filters' internal states.
+#include <pybind11/stl.h>
+
+#include <cmath>
+
+#include "bindings.hpp"
+#include "mimu/fusion/registry.hpp"
+#include "numpy_util.hpp"
+
+namespace mimu::py {
+
+std::vector<std::int64_t> times_ns_from(const pyb::array& t, const char* name) {
+  if (t.ndim() != 1) throw pyb::value_error(std::string(name) + ": expected a 1-D array");
+  std::vector<std::int64_t> out(static_cast<std::size_t>(t.shape(0)));
+  if (pyb::dtype::of<std::int64_t>().kind() == t.dtype().kind()) {
+    const auto ns = pyb::array_t<std::int64_t, pyb::array::c_style | pyb::array::forcecast>(t);
+    std::copy(ns.data(), ns.data() + ns.size(), out.begin());
+    return out;
+  }
+  const DoubleArray s(t);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    const double v = s.data()[i];
+    if (!std::isfinite(v))
+      throw pyb::value_error(std::string(name) + ": time " + std::to_string(i) + " is not finite");
+    out[i] = std::llround(v * 1e9);
+  }
+  return out;
+}
+
+namespace {
+
+using fusion::OrientationFilter;
+
+class Filter {
+ public:
+  Filter(const std::string& name, const pyb::object& params)
+      : name_(name), params_(json_from(params)) {
+    filter_ = fusion::make_filter<double>(name_, params_);
+  }
+
+  void reset() { filter_->reset(); }
+
+  DoubleArray update(const DoubleArray& gyr, const DoubleArray& acc, const pyb::object& mag,
+                     const pyb::object& t, const pyb::object& t_ns) {
+    fusion::ImuSample<double> s;
+    if (t.is_none() == t_ns.is_none())
+      throw pyb::value_error("update: give the sample time as exactly one of t (s) or t_ns (ns)");
+    s.t_ns = t.is_none() ? t_ns.cast<std::int64_t>() : std::llround(t.cast<double>() * 1e9);
+    s.gyr = vec3_from(gyr, "gyr");
+    s.acc = vec3_from(acc, "acc");
+    if (!mag.is_none()) {
+      s.mag = vec3_from(DoubleArray(mag), "mag");
+      s.has_mag = !s.mag.array().isNaN().all();
+    }
+    filter_->update(s);
+    return quaternion();
+  }
+
+  pyb::tuple update_batch(const pyb::array& t, const DoubleArray& gyr, const DoubleArray& acc,
+                          const pyb::object& mag) {
+    const auto g = rows_from<3>(gyr, "gyr");
+    const auto n = static_cast<pyb::ssize_t>(g.size());
+    const auto a = rows_from<3>(acc, "acc", n);
+    std::vector<Eigen::Vector3d> m;
+    if (!mag.is_none()) m = rows_from<3>(DoubleArray(mag), "mag", n);
+    const auto times = times_ns_from(t, "t");
+    if (static_cast<pyb::ssize_t>(times.size()) != n)
+      throw pyb::value_error("t: expected " + std::to_string(n) + " values (as gyr), got " +
+                             std::to_string(times.size()));
+    DoubleArray quat({n, pyb::ssize_t(4)});
+    pyb::array_t<std::uint32_t> flags(n);
+    double* q = quat.mutable_data();
+    std::uint32_t* f = flags.mutable_data();
+    {
+      pyb::gil_scoped_release release;  // the arrays are ours; others may run meanwhile
+      fusion::ImuSample<double> s;
+      for (std::size_t i = 0; i < g.size(); ++i) {
+        s.t_ns = times[i];
+        s.gyr = g[i];
+        s.acc = a[i];
+        s.has_mag = !m.empty() && !m[i].array().isNaN().all();
+        s.mag = s.has_mag ? m[i] : Eigen::Vector3d::Zero();
+        filter_->update(s);
+        const auto qi = filter_->quaternion();
+        for (int k = 0; k < 4; ++k) q[i * 4 + static_cast<std::size_t>(k)] = qi[k];
+        f[i] = filter_->flags();
+      }
+    }
+    return pyb::make_tuple(quat, flags);
+  }
+
+  DoubleArray quaternion() const {
+    const auto q = filter_->quaternion();
+    DoubleArray out(4);
+    for (int k = 0; k < 4; ++k) out.mutable_data()[k] = q[k];
+    return out;
+  }
+  std::uint32_t flags() const { return filter_->flags(); }
+  bool initialised() const { return filter_->initialised(); }
+  const std::string& name() const { return name_; }
+
+  /// The full parameter set in force: the defaults overlaid by what was given.
+  pyb::object params() const {
+    nlohmann::json full = fusion::default_params(name_);
+    full.merge_patch(params_);
+    return object_from(full);
+  }
+
+  pyb::dict state() const {
+    pyb::dict d;
+    d["quaternion"] = quaternion();
+    d["flags"] = flags();
+    d["initialised"] = initialised();
+    if (auto* r = dynamic_cast<const fusion::RobustFilter<double>*>(filter_.get())) {
+      const auto& s = r->state();
+      d["bias"] = array_from(Eigen::Vector3d(s.bias));
+      d["bias_sigma"] = array_from(Eigen::Vector3d(s.bias_sigma));
+      d["rest"] = s.rest;
+      d["rest_duration_s"] = s.rest_duration;
+      d["heading_offset_rad"] = s.heading_offset;
+      d["inclination_correction_rad"] = s.inclination_correction;
+      d["heading_innovation_rad"] = s.heading_innovation;
+      d["mag_norm"] = s.mag_norm;
+      d["mag_dip_rad"] = s.mag_dip;
+      d["mag_ref_norm"] = s.mag_ref_norm;
+      d["mag_ref_dip_rad"] = s.mag_ref_dip;
+      d["mag_ref_valid"] = s.mag_ref_valid;
+      d["mag_disturbed"] = s.mag_disturbed;
+      d["mag_disturbed_duration_s"] = s.mag_disturbed_duration;
+      d["mag_undisturbed_duration_s"] = s.mag_undisturbed_duration;
+      d["mag_reject_reasons"] = s.mag_reject_reasons;
+    } else if (auto* e2 = dynamic_cast<const fusion::Ekf2<double>*>(filter_.get())) {
+      ekf_state(d, e2->internal_state(), e2->covariance());
+    } else if (auto* e1 = dynamic_cast<const fusion::Ekf1<double>*>(filter_.get())) {
+      ekf_state(d, e1->internal_state(), e1->covariance());
+    } else if (auto* mh = dynamic_cast<const fusion::Mahony<double>*>(filter_.get())) {
+      d["integral_feedback"] = array_from(Eigen::Vector3d(mh->integral_feedback()));
+    }
+    return d;
+  }
+
+ private:
+  static void ekf_state(pyb::dict& d, const fusion::EkfInternalState<double>& s,
+                        const math::Mat4<double>& p) {
+    static const char* kModels[] = {"none", "reference", "residual", "inclination"};
+    d["omega_bar_norm"] = s.omega_bar_norm;
+    d["q_variance"] = s.q_variance;
+    d["ra_variance"] = s.ra_variance;
+    d["rm_variance"] = s.rm_variance;
+    d["acc_residual_norm"] = s.acc_residual_norm;
+    d["mag_residual_norm"] = s.mag_residual_norm;
+    d["inclination_rad"] = s.inclination;
+    d["inclination_change_rad"] = s.inclination_change;
+    d["initialising"] = s.initialising;
+    d["acc_used"] = s.acc_used;
+    d["mag_used"] = s.mag_used;
+    d["mag_model"] = kModels[static_cast<int>(s.mag_model)];
+    DoubleArray cov({4, 4});
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) cov.mutable_data()[r * 4 + c] = p(r, c);
+    d["covariance"] = cov;
+  }
+
+  std::string name_;
+  nlohmann::json params_;
+  std::unique_ptr<OrientationFilter<double>> filter_;
+};
+
+}  // namespace
+
+void bind_filters(pyb::module_& m) {
+  m.def("filter_names", &fusion::filter_names,
+        "Names of the orientation filters, the default first (robust, ekf2, ekf1, madgwick, "
+        "mahony).");
+  m.def(
+      "default_params",
+      [](const std::string& name) { return object_from(fusion::default_params(name)); },
+      pyb::arg("name"),
+      "The full parameter set of filter `name` with its defaults, as a dict. Raises ParamError "
+      "for an unknown name.");
+  m.def("uses_static_gyro_bias_by_default", &fusion::uses_static_gyro_bias_by_default,
+        pyb::arg("name"),
+        "Whether run_filter precedes this filter with the in-field static gyro bias by default "
+        "(the paper's EKFs: yes; the baselines: no).");
+
+  pyb::dict flag_bits;
+  const std::pair<const char*, std::uint32_t> kFlags[] = {
+      {"bad_time", fusion::kFlagBadTime},
+      {"bad_gyr", fusion::kFlagBadGyr},
+      {"bad_acc", fusion::kFlagBadAcc},
+      {"bad_mag", fusion::kFlagBadMag},
+      {"acc_used", fusion::kFlagAccUsed},
+      {"mag_used", fusion::kFlagMagUsed},
+      {"initialising", fusion::kFlagInitialising},
+      {"mag_rejected", fusion::kFlagMagRejected},
+      {"acc_rejected", fusion::kFlagAccRejected},
+      {"rest", fusion::kFlagRest},
+      {"mag_disturbed_norm", fusion::kFlagMagDisturbedNorm},
+      {"mag_disturbed_dip", fusion::kFlagMagDisturbedDip},
+      {"mag_disturbed_innovation", fusion::kFlagMagDisturbedInnovation}};
+  for (const auto& [name, bit] : kFlags) flag_bits[name] = bit;
+  m.attr("FLAGS") = flag_bits;
+
+  pyb::class_<Filter>(m, "Filter", R"doc(
+An orientation filter from the registry (robust, ekf2, ekf1, madgwick, mahony).
+
+Filter(name="robust", params=None): params is a dict holding any subset of
+default_params(name); an unknown or mistyped key raises ParamError naming it.
+Quaternions are [w, x, y, z], the sensor frame relative to ENU. Inputs are
+calibrated readings: gyr in rad/s, acc in m/s^2, mag in uT (a NaN row, or
+mag=None, means no magnetometer sample at that step).
+
+This is the bare filter; run_filter() adds the offline chain of `mimu eval`
+(calibration, the in-field static gyro bias, held magnetometer rows).
+)doc")
+      .def(pyb::init<const std::string&, const pyb::object&>(), pyb::arg("name") = "robust",
+           pyb::arg("params") = pyb::none())
+      .def("reset", &Filter::reset, "Forget the state; the next sample starts the filter again.")
+      .def("update", &Filter::update, pyb::arg("gyr"), pyb::arg("acc"),
+           pyb::arg("mag") = pyb::none(), pyb::kw_only(), pyb::arg("t") = pyb::none(),
+           pyb::arg("t_ns") = pyb::none(),
+           "One step with 3-vectors gyr, acc and optionally mag, at time t (s) or t_ns (int ns). "
+           "Returns the quaternion [w, x, y, z] after the step.")
+      .def("update_batch", &Filter::update_batch, pyb::arg("t"), pyb::arg("gyr"), pyb::arg("acc"),
+           pyb::arg("mag") = pyb::none(),
+           "Runs the filter over N samples: t is (N,) seconds (float) or nanoseconds (int64), "
+           "gyr, acc, mag are (N, 3) float64 (mag may be None; NaN rows are no sample). Returns "
+           "(quat (N, 4), flags (N,) uint32), exactly what N calls of update() give. The filter "
+           "keeps its state, so batches can follow each other.")
+      .def_property_readonly("quaternion", &Filter::quaternion,
+                             "Orientation after the last update, [w, x, y, z].")
+      .def_property_readonly("flags", &Filter::flags,
+                             "FLAGS bits of the last update (see flag_names).")
+      .def_property_readonly("initialised", &Filter::initialised,
+                             "Whether the filter has a usable orientation yet.")
+      .def_property_readonly("name", &Filter::name, "The filter's registry name.")
+      .def_property_readonly("params", &Filter::params,
+                             "The full parameter set in force (defaults overlaid by the given).")
+      .def_property_readonly(
+          "state", &Filter::state,
+          "Internal state after the last update, as a dict: quaternion, flags, initialised, "
+          "and per filter: robust - bias, bias_sigma (rad/s), rest, heading_offset_rad, the "
+          "learned field (mag_ref_norm, mag_ref_dip_rad, mag_ref_valid), mag_disturbed...; "
+          "ekf1/ekf2 - the adaptive variances, residual norms, mag_model, covariance (4 x 4); "
+          "mahony - integral_feedback.")
+      .def("__repr__", [](const Filter& f) { return "<mimu.Filter '" + f.name() + "'>"; });
+}
+
+}  // namespace mimu::py

@@ -1,0 +1,174 @@
+// OpenSense .sto export: byte-for-byte against a hand-checked file
+// (tests/data/opensense_two_imus.sto), strict reading with line numbers, and
+// `mimu export` on a real BROAD trial against the same chain in-process.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <string>
+
+#include "mimu/eval/offline.hpp"
+#include "mimu/io/opensense.hpp"
+#include "mimu/io/readers.hpp"
+#include "mimu/io/recording.hpp"
+
+namespace fs = std::filesystem;
+using mimu::io::IoError;
+using mimu::io::OrientationTable;
+using Q = mimu::math::Quat<double>;
+
+namespace {
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+fs::path temp_dir() {
+  const fs::path d = fs::temp_directory_path() / ("mimu_export_test_" + std::to_string(getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+std::string io_error(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const IoError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no IoError";
+  return {};
+}
+
+/// The table of the hand-checked file: two IMUs, three samples at 100 Hz.
+OrientationTable two_imus() {
+  const double h = std::sqrt(0.5), c = std::cos(M_PI / 8), s = std::sin(M_PI / 8);
+  OrientationTable t;
+  t.rate_hz = 100;
+  t.time_s = {0.0, 1 / 100.0, 2 / 100.0};
+  t.names = {"pelvis", "femur_r"};
+  t.quats = {{Q(1, 0, 0, 0), Q(c, s, 0, 0), Q(h, 0, -h, 0)},
+             {Q(h, 0, 0, h), Q(0.5, -0.5, 0.5, -0.5), Q(0, 0, 0, 1)}};
+  return t;
+}
+
+fs::path write_text(const std::string& name, const std::string& text) {
+  const fs::path p = temp_dir() / name;
+  std::ofstream(p, std::ios::binary) << text;
+  return p;
+}
+
+const std::string kHeader =
+    "DataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.5\nendheader\n";
+
+}  // namespace
+
+TEST(OpenSense, WritesTheHandCheckedFileByteForByte) {
+  const fs::path out = temp_dir() / "two.sto";
+  mimu::io::write_opensense_sto(out, two_imus());
+  EXPECT_EQ(slurp(out), slurp(fs::path(MIMU_SOURCE_DIR) / "tests/data/opensense_two_imus.sto"));
+}
+
+TEST(OpenSense, ReadsTheHandCheckedFileBack) {
+  const auto t =
+      mimu::io::read_opensense_sto(fs::path(MIMU_SOURCE_DIR) / "tests/data/opensense_two_imus.sto");
+  const auto want = two_imus();
+  EXPECT_EQ(t.rate_hz, 100.0);
+  EXPECT_EQ(t.names, want.names);
+  ASSERT_EQ(t.time_s, want.time_s);
+  for (std::size_t c = 0; c < 2; ++c)
+    for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(t.quats[c][i], want.quats[c][i]) << c << " " << i;
+}
+
+TEST(OpenSense, ReadErrorsNameTheLine) {
+  EXPECT_EQ(
+      io_error([] {
+        mimu::io::read_opensense_sto(write_text("a.sto", kHeader + "time\tpelvis_imu\n0\t1,0,0\n"));
+      }),
+      (temp_dir() / "a.sto").string() + ":7: column 'pelvis_imu': expected w,x,y,z, found '1,0,0'");
+  EXPECT_NE(io_error([] {
+              mimu::io::read_opensense_sto(
+                  write_text("b.sto", kHeader + "time\tpelvis_imu\n0\t1,0,0,0\n0\t1,0,0,0\n"));
+            }).find("b.sto:8: time 0 does not increase"),
+            std::string::npos);
+  EXPECT_NE(io_error([] {
+              mimu::io::read_opensense_sto(write_text(
+                  "c.sto", "DataRate=100\nDataType=Vec3\nendheader\ntime\tpelvis_imu\n"));
+            }).find("DataType is 'Vec3', expected Quaternion"),
+            std::string::npos);
+  EXPECT_NE(io_error([] {
+              mimu::io::read_opensense_sto(write_text("d.sto", kHeader + "time\tpelvis\n"));
+            }).find("d.sto:6: column 'pelvis' does not end in _imu"),
+            std::string::npos);
+  EXPECT_NE(io_error([] {
+              mimu::io::read_opensense_sto(
+                  write_text("e.sto", kHeader + "time\tpelvis_imu\n0\t1,0,x,0\n"));
+            }).find("e.sto:7: column 'pelvis_imu': 'x' is not a number"),
+            std::string::npos);
+  EXPECT_NE(io_error([] {
+              mimu::io::read_opensense_sto(write_text("f.sto", "DataType=Quaternion\nendheader\n"));
+            }).find("no DataRate line"),
+            std::string::npos);
+}
+
+TEST(OpenSense, WriteRejectsBadTables) {
+  auto t = two_imus();
+  t.quats[1].pop_back();
+  EXPECT_NE(io_error([&] {
+              mimu::io::write_opensense_sto(temp_dir() / "x.sto", t);
+            }).find("column 'femur_r' has 2 samples, time has 3"),
+            std::string::npos);
+  t = two_imus();
+  t.names[0] = "a,b";
+  EXPECT_NE(io_error([&] {
+              mimu::io::write_opensense_sto(temp_dir() / "x.sto", t);
+            }).find("column name 'a,b'"),
+            std::string::npos);
+}
+
+TEST(ExportCommand, StoOfABroadTrialHoldsTheFilterOutput) {
+  const std::string trial = std::string(MIMU_BROAD_DIR) + "/01_undisturbed_slow_rotation_A.hdf5";
+  const fs::path out = temp_dir() / "trial01.sto";
+  const std::string cmd = std::string(MIMU_CLI_PATH) + " export " + trial +
+                          " --to sto --filter ekf2 --names pelvis -o " + out.string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const auto t = mimu::io::read_opensense_sto(out);
+  const auto rec = mimu::io::read_recording(trial);
+  mimu::eval::RunOptions opt;
+  opt.filter = "ekf2";
+  const auto est = mimu::eval::run_filter(rec, opt);
+  ASSERT_EQ(t.names, std::vector<std::string>{"pelvis"});
+  EXPECT_EQ(t.rate_hz, rec.sampling_rate_hz);
+  ASSERT_EQ(t.time_s.size(), rec.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < rec.size(); ++i)
+    worst = std::max(worst, (t.quats[0][i] - est.quat[i]).cwiseAbs().maxCoeff());
+  EXPECT_LT(worst, 1e-15);  // 16 significant digits
+  EXPECT_NEAR(t.time_s.back(), static_cast<double>(rec.time_ns.back()) * 1e-9, 1e-12);
+}
+
+TEST(ExportCommand, CsvGoesThroughTheEstimatesWriter) {
+  const std::string trial = std::string(MIMU_BROAD_DIR) + "/01_undisturbed_slow_rotation_A.hdf5";
+  const fs::path out = temp_dir() / "trial01.csv";
+  const std::string cmd = std::string(MIMU_CLI_PATH) + " export " + trial +
+                          " --to csv --filter madgwick -o " + out.string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::string text = slurp(out);
+  EXPECT_EQ(text.substr(0, text.find('\n')), "time_s,qw,qx,qy,qz,yaw_deg,pitch_deg,roll_deg,flags");
+  const auto rec = mimu::io::read_recording(trial);
+  EXPECT_EQ(static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n')), rec.size() + 1);
+}
+
+TEST(ExportCommand, RefusesAMismatchedExtensionAndNames) {
+  const std::string trial = std::string(MIMU_BROAD_DIR) + "/01_undisturbed_slow_rotation_A.hdf5";
+  const std::string base = std::string(MIMU_CLI_PATH) + " export " + trial + " ";
+  EXPECT_NE(std::system((base + "--to sto -o x.csv 2>/dev/null").c_str()), 0);
+  EXPECT_NE(std::system((base + "--to sto --names a,b -o x.sto 2>/dev/null").c_str()), 0);
+}
