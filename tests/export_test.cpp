@@ -145,7 +145,7 @@ TEST(ExportCommand, StoOfABroadTrialHoldsTheFilterOutput) {
   opt.filter = "ekf2";
   const auto est = mimu::eval::run_filter(rec, opt);
   ASSERT_EQ(t.names, std::vector<std::string>{"pelvis"});
-  EXPECT_EQ(t.rate_hz, rec.sampling_rate_hz);
+  EXPECT_NEAR(t.rate_hz, rec.sampling_rate_hz, 5e-7);  // DataRate has six decimals
   ASSERT_EQ(t.time_s.size(), rec.size());
   double worst = 0;
   for (std::size_t i = 0; i < rec.size(); ++i)

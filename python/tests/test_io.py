@@ -1,5 +1,7 @@
 """Readers and writers: BROAD HDF5, estimates, OpenSense .sto."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -51,7 +53,8 @@ def test_estimates_csv(tmp_path, trial01):
 
 
 def test_opensense_sto_matches_the_hand_checked_file(tmp_path):
-    h, c, s = np.sqrt(0.5), np.cos(np.pi / 8), np.sin(np.pi / 8)
+    # The C library's functions, as the C++ test uses (numpy's may differ in the last bit).
+    h, c, s = math.sqrt(0.5), math.cos(math.pi / 8), math.sin(math.pi / 8)
     quats = {"pelvis": np.array([[1, 0, 0, 0], [c, s, 0, 0], [h, 0, -h, 0]]),
              "femur_r": np.array([[h, 0, 0, h], [0.5, -0.5, 0.5, -0.5], [0, 0, 0, 1]])}
     path = tmp_path / "two.sto"
