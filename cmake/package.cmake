@@ -11,6 +11,7 @@ install(DIRECTORY ${PROJECT_SOURCE_DIR}/include/mimu DESTINATION ${CMAKE_INSTALL
         COMPONENT devel FILES_MATCHING PATTERN "*.hpp" PATTERN "*.h")
 set(MIMU_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/mimu)
 install(EXPORT mimuTargets NAMESPACE mimu:: DESTINATION ${MIMU_CMAKE_DIR} COMPONENT devel)
+set(MIMU_HDF5_LIBRARIES "${HDF5_C_LIBRARIES}")
 configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/mimuConfig.cmake.in
                               ${PROJECT_BINARY_DIR}/mimuConfig.cmake
                               INSTALL_DESTINATION ${MIMU_CMAKE_DIR})
