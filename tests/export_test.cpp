@@ -1,6 +1,7 @@
 // OpenSense .sto export: byte-for-byte against a hand-checked file
 // (tests/data/opensense_two_imus.sto), strict reading with line numbers, and
 // `mimu export` on a real BROAD trial against the same chain in-process.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -16,6 +17,7 @@
 #include "mimu/io/opensense.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording.hpp"
+#include "mimu/plot/plot.hpp"
 
 namespace fs = std::filesystem;
 using mimu::io::IoError;
@@ -171,4 +173,52 @@ TEST(ExportCommand, RefusesAMismatchedExtensionAndNames) {
   const std::string base = std::string(MIMU_CLI_PATH) + " export " + trial + " ";
   EXPECT_NE(std::system((base + "--to sto -o x.csv 2>/dev/null").c_str()), 0);
   EXPECT_NE(std::system((base + "--to sto --names a,b -o x.sto 2>/dev/null").c_str()), 0);
+}
+
+// `mimu plot`: the three figures, as PNG and SVG; the SVG text shows the
+// insets and the shaded disturbance phases were drawn.
+TEST(PlotCommand, DrawsOrientationErrorAndAllanFigures) {
+  if (!mimu::plot::plotting_available()) GTEST_SKIP() << "gnuplot is not installed";
+  const std::string trial = std::string(MIMU_BROAD_DIR) + "/30_disturbed_stationary_magnet_C.hdf5";
+  const fs::path dir = temp_dir();
+  const std::string cli = std::string(MIMU_CLI_PATH);
+  for (const char* ext : {"png", "svg"}) {
+    for (const char* kind : {"orientation", "error"}) {
+      const fs::path out = dir / fmt::format("{}.{}", kind, ext);
+      const std::string cmd = fmt::format("{} plot {} {} --filter ekf2 -o {} 2>/dev/null", cli,
+                                          kind, trial, out.string());
+      ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+      EXPECT_GT(fs::file_size(out), 20000u) << out;
+    }
+  }
+  const std::string orientation = slurp(dir / "orientation.svg");
+  std::size_t insets = 0;
+  for (std::size_t at = orientation.find("error (deg)"); at != std::string::npos;
+       at = orientation.find("error (deg)", at + 1))
+    ++insets;
+  EXPECT_EQ(insets, 3u);  // one inset per ZXY angle
+  EXPECT_NE(slurp(dir / "error.svg").find("stationary_magnet (counted)"), std::string::npos);
+
+  const fs::path log = dir / "static.hdf5";
+  ASSERT_EQ(std::system((cli + " simulate static -q --calibrated --rate 200 --duration 120 -o " +
+                         log.string())
+                            .c_str()),
+            0);
+  ASSERT_EQ(std::system((cli + " plot allan " + log.string() + " -o " +
+                         (dir / "allan.png").string() + " 2>/dev/null")
+                            .c_str()),
+            0);
+  EXPECT_GT(fs::file_size(dir / "allan.png"), 20000u);
+  // A recording without a reference: a clear error, no figure.
+  const fs::path bare = write_text(
+      "bare.csv",
+      "time_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z\n0,0,0,0,0,0,9.8\n0.01,0,0,0,0,0,9.8\n");
+  const fs::path none = dir / "none.png";
+  const std::string cmd = cli + " plot error " + bare.string() + " -o " + none.string() + " 2>&1";
+  std::FILE* pipe = popen(cmd.c_str(), "r");
+  std::string out;
+  for (int c; (c = std::fgetc(pipe)) != EOF;) out += static_cast<char>(c);
+  EXPECT_NE(pclose(pipe), 0);
+  EXPECT_NE(out.find("bare.csv: no reference orientation"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(none));
 }

@@ -7,6 +7,7 @@
 //                static log, with the fitted noise model (the paper's Fig. 3)
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <filesystem>
@@ -63,6 +64,19 @@ plot::Series angle_series(const std::string& label, const std::vector<double>& t
   return s;
 }
 
+/// A symmetric axis bound that holds 99.5 % of |v| (plus a margin): the few
+/// samples near gimbal lock, where yaw and roll are ill-defined, would
+/// otherwise set the scale of the error insets.
+double robust_bound(const std::vector<double>& v) {
+  std::vector<double> a;
+  for (double x : v)
+    if (std::isfinite(x)) a.push_back(std::abs(x));
+  if (a.empty()) return 1;
+  const auto k = static_cast<std::size_t>(0.995 * static_cast<double>(a.size() - 1));
+  std::nth_element(a.begin(), a.begin() + static_cast<std::ptrdiff_t>(k), a.end());
+  return std::max(1.0, std::ceil(a[k] * 1.2));
+}
+
 struct Fused {
   io::Recording rec;
   io::Estimates est;
@@ -103,6 +117,7 @@ void plot_orientation(const PlotArgs& a) {
     plot::Panel p;
     p.title = names[c];
     p.xlabel = c == 2 ? "time (s)" : "";
+    p.x_max = f.t.back();
     p.ylabel = fmt::format("{} (deg)", names[c]);
     auto r = angle_series("reference", f.t, ref[c], k, c != 1);
     r.color = "#333333";
@@ -116,8 +131,13 @@ void plot_orientation(const PlotArgs& a) {
     auto es = angle_series("", f.t, err[c], k, false);
     es.color = kColors[2];
     in.series = {es};
-    in.inset_box[0] = 0.56;
-    in.inset_box[2] = 0.28;
+    in.x_max = f.t.back();
+    in.y_max = robust_bound(err[c]);
+    in.y_min = -in.y_max;
+    in.inset_box[0] = 0.52;
+    in.inset_box[1] = 0.40;
+    in.inset_box[2] = 0.32;
+    in.inset_box[3] = 0.43;
     p.insets.push_back(in);
     fig.panels.push_back(std::move(p));
   }
@@ -146,11 +166,10 @@ void plot_error(const PlotArgs& a) {
   const std::size_t n = f.rec.size(), k = stride(n);
   plot::Panel p;
   const std::string kind = disturbance_of(a.input);
-  p.title = kind.empty()
-                ? "error against the optical reference"
-                : fmt::format("error against the optical reference; disturbance: {}", kind);
+  p.title = "error against the optical reference";
   p.xlabel = "time (s)";
   p.ylabel = "error (deg)";
+  p.x_max = f.t.back();
   const char* names[3] = {"total", "heading", "inclination"};
   std::array<plot::Series, 3> s;
   for (int c = 0; c < 3; ++c) {
@@ -169,8 +188,7 @@ void plot_error(const PlotArgs& a) {
   p.series.assign(s.begin(), s.end());
   // BROAD's movement mask marks the phases its figures count: in a disturbed
   // trial, the phases with the disturbance.
-  const std::string label =
-      kind.empty() ? "movement phase (counted)" : fmt::format("{} phase (counted)", kind);
+  const std::string label = kind.empty() ? "movement (counted)" : fmt::format("{} (counted)", kind);
   for (std::size_t i = 0; i < f.rec.movement.size();) {
     if (!f.rec.movement[i]) {
       ++i;
@@ -183,12 +201,13 @@ void plot_error(const PlotArgs& a) {
   }
   if (!f.rec.movement.empty()) {
     const auto e = eval::broad_errors(f.est.quat, f.rec.ref_quat, f.rec.movement);
-    p.title +=
-        fmt::format(" (RMSE over counted phases: total {:.2f}, heading {:.2f}, incl. {:.2f} deg)",
-                    e.total_rmse_deg, e.heading_rmse_deg, e.inclination_rmse_deg);
+    p.title = fmt::format(
+        "RMSE over the counted phases: total {:.2f}, heading {:.2f}, inclination {:.2f} deg",
+        e.total_rmse_deg, e.heading_rmse_deg, e.inclination_rmse_deg);
   }
   plot::Figure fig;
-  fig.title = fmt::format("{}: {}", eval::trial_name(a.input), f.est.filter);
+  fig.title = fmt::format("{}: {} error{}", eval::trial_name(a.input), f.est.filter,
+                          kind.empty() ? "" : ", disturbance: " + kind);
   fig.panels.push_back(std::move(p));
   fig.panel_height = 420;
   plot::write_figure(fig, a.output);
@@ -209,7 +228,8 @@ void plot_allan(const PlotArgs& a) {
     const calib::TriadAllan& t = gyro ? r.gyr : r.acc;
     const double unit = gyro ? kDeg : 1000.0 / 9.80665;  // deg/s, mg
     plot::Panel p;
-    p.title = gyro ? "gyroscope" : "accelerometer";
+    p.title = gyro ? "gyroscope (fit, deg/s: N per sqrt(Hz), B, K per sqrt(s))"
+                   : "accelerometer (fit, mg: N per sqrt(Hz), B, K per sqrt(s))";
     p.xlabel = "cluster time tau (s)";
     p.ylabel = gyro ? "Allan deviation (deg/s)" : "Allan deviation (mg)";
     p.log_x = p.log_y = true;

@@ -22,6 +22,14 @@ std::string quoted(const std::string& s) {
   return out + "'";
 }
 
+/// Text for titles, labels and key entries: gnuplot's enhanced mode reads
+/// '_' as a subscript, which would garble trial and file names.
+std::string text(const std::string& s) {
+  std::string escaped;
+  for (char c : s) escaped += c == '_' ? std::string("\\_") : std::string(1, c);
+  return (quoted)(escaped);  // parenthesised: not std::quoted by ADL
+}
+
 std::string series_data(const Series& s, std::size_t index) {
   std::string out = fmt::format("$d{} << EOD\n", index);
   for (std::size_t i = 0; i < s.x.size(); ++i) {
@@ -48,7 +56,7 @@ std::string span_objects(const Panel& p, std::string& key_entries) {
         std::find(labelled.begin(), labelled.end(), sp.label) == labelled.end()) {
       labelled.push_back(sp.label);
       key_entries += fmt::format(", keyentry with boxes fc rgb {} fs solid 0.55 title {}",
-                                 quoted(sp.color), quoted(sp.label));
+                                 quoted(sp.color), text(sp.label));
     }
   }
   return s;
@@ -58,8 +66,8 @@ std::string span_objects(const Panel& p, std::string& key_entries) {
 /// the data blocks in the order series_data wrote them.
 std::string panel_commands(const Panel& p, std::size_t& index) {
   std::string s;
-  s += "set title " + quoted(p.title) + "\n";
-  s += "set xlabel " + quoted(p.xlabel) + "\nset ylabel " + quoted(p.ylabel) + "\n";
+  s += "set title " + text(p.title) + "\n";
+  s += "set xlabel " + text(p.xlabel) + "\nset ylabel " + text(p.ylabel) + "\n";
   s += p.log_x ? "set logscale x\nset format x '10^{%L}'\n"
                : "unset logscale x\nset format x '%g'\n";
   s += p.log_y ? "set logscale y\nset format y '10^{%L}'\n"
@@ -76,7 +84,7 @@ std::string panel_commands(const Panel& p, std::size_t& index) {
     std::string spec = fmt::format("$d{} using 1:2 with {} lw {}", index, se.style, se.line_width);
     if (!se.color.empty()) spec += " lc rgb " + quoted(se.color);
     if (se.dashed) spec += " dt 2";
-    spec += " title " + quoted(se.label);
+    spec += " title " + text(se.label);
     plot_cmd += (k ? ", " : "") + spec;
   }
   if (p.series.empty()) plot_cmd += "NaN notitle";
@@ -94,7 +102,7 @@ bool has_insets(const Figure& fig) {
 /// Panels stacked by hand (set origin/size), so that each panel's insets can
 /// be placed inside it; a white box under each inset hides the panel there.
 std::string manual_layout(const Figure& fig, std::size_t& index) {
-  std::string s = "set multiplot title " + quoted(fig.title) + "\n";
+  std::string s = "set multiplot title " + text(fig.title) + "\n";
   const double top = fig.title.empty() ? 1.0 : 0.96;
   const double h = top / static_cast<double>(std::max<std::size_t>(fig.panels.size(), 1));
   for (std::size_t i = 0; i < fig.panels.size(); ++i) {
@@ -110,11 +118,13 @@ std::string manual_layout(const Figure& fig, std::size_t& index) {
           "set object 1 rect from screen {:.6f},{:.6f} to screen {:.6f},{:.6f} fc rgb '#ffffff' "
           "fs solid 1.0 border lc rgb '#999999' behind\n",
           x0, y0, x0 + w, y0 + ih);
-      s += "set key off\nset tics font ',8'\nset title font ',9' offset 0,-0.8\n";
+      s += "set key off\nset tics font ',8'\nset title font ',9' offset 0,-0.6\n"
+           "set lmargin 7\nset rmargin 2\nset tmargin 1.6\nset bmargin 1.4\n";
       Panel bare = in;
       bare.insets.clear();
       s += panel_commands(bare, index);
-      s += "unset object 1\nset key on\nset tics font ',10'\nset title font ',10' offset 0,0\n";
+      s += "unset object 1\nset key on\nset tics font ',10'\nset title font ',10' offset 0,0\n"
+           "unset lmargin\nunset rmargin\nunset tmargin\nunset bmargin\n";
     }
   }
   return s + "unset multiplot\n";
@@ -143,7 +153,7 @@ std::string script(const Figure& fig, const std::string& path, bool png) {
   const bool multi = fig.panels.size() > 1 || !fig.title.empty();
   if (multi)
     s += fmt::format("set multiplot layout {},1 title {}\n",
-                     std::max<std::size_t>(fig.panels.size(), 1), quoted(fig.title));
+                     std::max<std::size_t>(fig.panels.size(), 1), text(fig.title));
   for (const auto& p : fig.panels) s += panel_commands(p, index);
   if (multi) s += "unset multiplot\n";
   return s;
