@@ -42,11 +42,18 @@ add_subdirectory(apps/mimu)
 # python3-numpy and pybind11-dev are found. Pass
 # -DPython3_EXECUTABLE=/usr/bin/python3 where another python3 comes first.
 find_package(Python3 COMPONENTS Interpreter Development NumPy)
-find_package(pybind11 CONFIG QUIET)
-if(Python3_FOUND AND pybind11_FOUND)
-  set(_mimu_python_found ON)
-else()
-  set(_mimu_python_found OFF)
+set(_mimu_python_found OFF)
+if(Python3_FOUND)
+  # Only now: without a usable Python3, pybind11's config falls back to its
+  # own Python search, which fails hard instead of reporting "not found".
+  find_package(pybind11 CONFIG QUIET)
+  if(pybind11_FOUND)
+    set(_mimu_python_found ON)
+  endif()
+endif()
+if(NOT _mimu_python_found)
+  message(STATUS "mimu: Python module not built (needs python3-dev, python3-numpy, pybind11-dev; "
+                 "with another python3 first on PATH, pass -DPython3_EXECUTABLE=/usr/bin/python3)")
 endif()
 option(MIMU_PYTHON "Build the Python module (pybind11)" ${_mimu_python_found})
 if(MIMU_PYTHON)

@@ -37,6 +37,25 @@ def _wrap_deg(a):
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
 
 
+def _gaps(a):
+    """A copy of angles `a` with NaN where consecutive values jump by more
+    than 180 deg (a wrap at +-180), so lines break instead of crossing the
+    panel."""
+    a = np.array(a, dtype=float)
+    jump = np.abs(np.diff(a)) > 180.0
+    a[1:][jump] = np.nan
+    return a
+
+
+def _robust_limit(err):
+    """Symmetric limit holding 99.5 % of |err|: samples near gimbal lock,
+    where yaw and roll are ill-defined, would otherwise set the scale."""
+    finite = np.abs(err[np.isfinite(err)])
+    if finite.size == 0:
+        return 1.0
+    return max(1.0, float(np.ceil(np.quantile(finite, 0.995) * 1.2)))
+
+
 def plot_orientation(recording, estimates, path=None, title=None):
     """ZXY Euler angles of `estimates` against the recording's optical
     reference, one panel per angle, with the error (estimate - reference,
@@ -50,12 +69,20 @@ def plot_orientation(recording, estimates, path=None, title=None):
     ref_e = _mimu.euler_zxy(ref)
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     for k, ax in enumerate(axes):
-        ax.plot(t, ref_e[:, k], color="0.2", lw=1.2, label="reference (optical)")
-        ax.plot(t, est_e[:, k], color="#d62728", lw=1.0, ls="--", label=estimates.filter)
+        wraps = k != 1  # pitch stays within +-90 deg
+        ref_k = _gaps(ref_e[:, k]) if wraps else ref_e[:, k]
+        est_k = _gaps(est_e[:, k]) if wraps else est_e[:, k]
+        ax.plot(t, ref_k, color="0.2", lw=1.2, label="reference (optical)")
+        ax.plot(t, est_k, color="#d62728", lw=1.0, ls="--", label=estimates.filter)
         ax.set_ylabel(f"{_ANGLES[k]} (deg)")
+        ax.set_xlim(t[0], t[-1])
         ax.grid(alpha=0.3)
-        inset = ax.inset_axes([0.70, 0.58, 0.28, 0.38])
-        inset.plot(t, _wrap_deg(est_e[:, k] - ref_e[:, k]), color="#1f77b4", lw=0.8)
+        inset = ax.inset_axes([0.66, 0.56, 0.32, 0.40])
+        err = _wrap_deg(est_e[:, k] - ref_e[:, k])
+        inset.plot(t, err, color="#1f77b4", lw=0.8)
+        lim = _robust_limit(err)
+        inset.set_ylim(-lim, lim)
+        inset.set_xlim(t[0], t[-1])
         inset.set_title("error (deg)", fontsize=8, pad=2)
         inset.tick_params(labelsize=7)
         inset.grid(alpha=0.3)
@@ -84,6 +111,7 @@ def plot_error(recording, estimates, path=None, title=None):
         ax.fill_between(t, 0, 1, where=mv == 0, transform=ax.get_xaxis_transform(),
                         color="0.85", alpha=0.6, lw=0, label="not counted (rest)")
     ax.set_xlabel("time (s)")
+    ax.set_xlim(t[0], t[-1])
     ax.set_ylabel("error (deg)")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
