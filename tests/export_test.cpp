@@ -222,3 +222,34 @@ TEST(PlotCommand, DrawsOrientationErrorAndAllanFigures) {
   EXPECT_NE(out.find("bare.csv: no reference orientation"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(none));
 }
+
+// A simulated 7-node walking chain: one .sto column per node on the chain's
+// common time base, in the order of --names.
+TEST(ExportCommand, SimulatedChainBecomesOneTable) {
+  const fs::path dir = temp_dir();
+  const std::string cli = std::string(MIMU_CLI_PATH);
+  const fs::path walk = dir / "walk.hdf5";
+  ASSERT_EQ(std::system((cli + " simulate walking -q --duration 2 -o " + walk.string()).c_str()),
+            0);
+  std::string inputs;
+  for (const char* node : {"pelvis", "thigh_r", "shank_r", "foot_r"})
+    inputs += (dir / fmt::format("walk_{}.hdf5", node)).string() + " ";
+  const fs::path out = dir / "walk.sto";
+  const std::string cmd = cli + " export " + inputs +
+                          "--to sto --names pelvis,femur_r,tibia_r,calcn_r -o " + out.string() +
+                          " 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const auto t = mimu::io::read_opensense_sto(out);
+  EXPECT_EQ(t.names, (std::vector<std::string>{"pelvis", "femur_r", "tibia_r", "calcn_r"}));
+  const auto pelvis = mimu::io::read_recording((dir / "walk_pelvis.hdf5").string());
+  ASSERT_EQ(t.time_s.size(), pelvis.size());
+  EXPECT_NEAR(t.rate_hz, pelvis.sampling_rate_hz, 5e-7);
+  for (const auto& column : t.quats)
+    for (const auto& q : column) ASSERT_NEAR(q.norm(), 1.0, 1e-12);
+  // Recordings on different clocks cannot share a table.
+  const std::string broad = std::string(MIMU_BROAD_DIR) + "/01_undisturbed_slow_rotation_A.hdf5";
+  EXPECT_NE(std::system((cli + " export " + (dir / "walk_pelvis.hdf5").string() + " " + broad +
+                         " --to sto -o " + (dir / "mixed.sto").string() + " 2>/dev/null")
+                            .c_str()),
+            0);
+}
