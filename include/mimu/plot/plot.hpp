@@ -1,5 +1,5 @@
 // Line plots as PNG or SVG, drawn by gnuplot (Debian's gnuplot-nox): the
-// figures of `mimu experiment`, `mimu allan` and `mimu eval --plot`.
+// figures of `mimu experiment`, `mimu allan`, `mimu demo` and `mimu plot`.
 #pragma once
 
 #include <stdexcept>
