@@ -10,5 +10,6 @@ apt-get install -y -qq --no-install-recommends \
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm \
   gnuplot-nox \
   libmosquitto-dev mosquitto \
+  python3 python3-dev python3-numpy python3-pytest python3-matplotlib pybind11-dev \
   >/dev/null
 echo "mimu: build dependencies installed"

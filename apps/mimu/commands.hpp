@@ -25,6 +25,8 @@ void add_calibrate_command(CLI::App& app);
 void add_allan_command(CLI::App& app);
 void add_collect_command(CLI::App& app);
 void add_body_command(CLI::App& app);
+void add_export_command(CLI::App& app);
+void add_plot_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 

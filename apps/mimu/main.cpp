@@ -23,6 +23,8 @@ int main(int argc, char** argv) {
   mimu::cli::add_allan_command(app);
   mimu::cli::add_collect_command(app);
   mimu::cli::add_body_command(app);
+  mimu::cli::add_export_command(app);
+  mimu::cli::add_plot_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
