@@ -1,0 +1,51 @@
+// The hub's TCP server (issue 5): one port serving the binary protocol
+// (docs/protocol.md) and the HTTP Web API, told apart by the first bytes of
+// a connection (an HTTP method, or a little-endian length whose top byte is
+// 0). Many clients at once; each has its own bounded queue of frames, so a
+// slow client loses its own oldest frames (counted) and nothing else.
+// Listens on 127.0.0.1 unless told otherwise.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace mimu::hub {
+
+class HubControl;
+class Pipeline;
+
+struct ServerOptions {
+  std::string address = "127.0.0.1";
+  std::uint16_t port = 7878;             // 0: an ephemeral port (see Server::port())
+  std::size_t client_queue_frames = 256;  // per connection, then its oldest frames go
+  std::size_t max_clients = 64;
+  double hello_timeout_s = 10.0;          // a connection that says nothing is closed
+  std::filesystem::path web_dir;          // static files under / (empty: none)
+  int io_threads = 1;                    // one: sessions need no strands (the acquisition has its own thread)
+};
+
+class Server {
+ public:
+  Server(HubControl& control, Pipeline& pipeline, ServerOptions opt);
+  ~Server();
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  /// Binds and starts serving; throws std::runtime_error naming address:port.
+  void start();
+  /// Closes every connection and joins the I/O threads.
+  void stop();
+  std::uint16_t port() const;
+  /// {"clients": n, "connections_total": n, "frames_dropped": n, "protocol_errors": n}
+  nlohmann::json status() const;
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mimu::hub
