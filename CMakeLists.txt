@@ -51,3 +51,6 @@ if(MIMU_BUILD_TESTS)
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
 endif()
+
+# The hub protocol's libFuzzer target (clang++-14), and its bounded CTest run.
+add_subdirectory(fuzz)

@@ -23,6 +23,8 @@ void add_experiment_command(CLI::App& app);
 void add_align_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
 void add_allan_command(CLI::App& app);
+void add_hub_command(CLI::App& app);
+void add_client_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 

@@ -21,6 +21,8 @@ int main(int argc, char** argv) {
   mimu::cli::add_align_command(app);
   mimu::cli::add_calibrate_command(app);
   mimu::cli::add_allan_command(app);
+  mimu::cli::add_hub_command(app);
+  mimu::cli::add_client_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

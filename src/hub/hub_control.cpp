@@ -46,8 +46,7 @@ json calibration_to_json(const sensor::NodeCalibration& c) {
 sensor::NodeCalibration calibration_from_json(const json& j) {
   // The calibration reader takes a file: reuse it so that the checks are the same.
   const auto dir = std::filesystem::temp_directory_path();
-  const auto path = dir / ("mimu_hub_cal_" + std::to_string(reinterpret_cast<std::uintptr_t>(&j)) +
-                           "_" + generate_token() + ".json");
+  const auto path = dir / ("mimu_hub_calibration_" + generate_token() + ".json");
   {
     std::FILE* f = std::fopen(path.c_str(), "w");
     if (!f) throw std::runtime_error("cannot write a temporary calibration file");

@@ -1,0 +1,37 @@
+# The protocol fuzzer (issue 5): built with clang++-14 and libFuzzer, apart
+# from the g++ build, when clang++-14 is found; CTest runs it for a bounded
+# number of inputs on the seed corpus (fuzz/corpus) as `hub_protocol_fuzz`.
+find_program(MIMU_CLANGXX NAMES clang++-14)
+if(NOT MIMU_CLANGXX)
+  message(STATUS "clang++-14 not found: the protocol fuzzer is not built")
+  return()
+endif()
+
+get_target_property(_eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+get_target_property(_json_inc nlohmann_json::nlohmann_json INTERFACE_INCLUDE_DIRECTORIES)
+set(_incs -I${PROJECT_SOURCE_DIR}/include)
+foreach(d ${_eigen_inc} ${_json_inc})
+  list(APPEND _incs -isystem ${d})
+endforeach()
+set(MIMU_FUZZER ${CMAKE_CURRENT_BINARY_DIR}/protocol_fuzzer)
+add_custom_command(
+  OUTPUT ${MIMU_FUZZER}
+  COMMAND ${MIMU_CLANGXX} -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined
+          -fno-sanitize-recover=undefined ${_incs}
+          ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/protocol.cpp
+          -o ${MIMU_FUZZER}
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/protocol.cpp
+          ${PROJECT_SOURCE_DIR}/include/mimu/hub/protocol.hpp
+  COMMENT "Building the protocol fuzzer with clang++-14 (libFuzzer, ASan, UBSan)"
+  VERBATIM)
+add_custom_target(mimu_protocol_fuzzer ALL DEPENDS ${MIMU_FUZZER})
+
+if(MIMU_BUILD_TESTS)
+  # New inputs go to a scratch corpus in the build tree; the seeds stay as they are.
+  set(_work ${CMAKE_CURRENT_BINARY_DIR}/corpus_work)
+  file(MAKE_DIRECTORY ${_work})
+  add_test(NAME hub_protocol_fuzz
+           COMMAND ${MIMU_FUZZER} -runs=200000 -max_total_time=30 -max_len=4096
+                   -print_final_stats=1 ${_work} ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
+  set_tests_properties(hub_protocol_fuzz PROPERTIES TIMEOUT 120)
+endif()
