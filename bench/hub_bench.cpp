@@ -21,7 +21,9 @@ double percentile(std::vector<double> v, double p) {
   return v[k];
 }
 
-double median(std::vector<double> v) { return percentile(std::move(v), 0.5); }
+double median(std::vector<double> v) {
+  return percentile(std::move(v), 0.5);
+}
 
 hub::HubOptions bench_hub(int nodes, double rate, const std::string& filter) {
   hub::HubOptions h;
@@ -126,8 +128,8 @@ HubCapacityProbe hub_capacity_probe(int nodes, const HubCapacityOptions& o) {
   p.mean_tick_work_us = st.mean_tick_work_us;
   // Sustained: the pipeline kept the rate (within 1 %) and the client got
   // every frame, in order, with none dropped.
-  p.sustained = p.ticks + p.expected / 100 >= p.expected && p.dropped == 0 && p.gaps == 0 &&
-                p.received > 0;
+  p.sustained =
+      p.ticks + p.expected / 100 >= p.expected && p.dropped == 0 && p.gaps == 0 && p.received > 0;
   return p;
 }
 
@@ -135,22 +137,25 @@ int run_hub_bench(const HubLatencyOptions& lat, const HubCapacityOptions& cap, b
                   bool capacity) {
   int rc = 0;
   if (latency) {
-    fmt::print("latency: {} nodes x {:.0f} Hz, filter {}, {} clients on loopback TCP, {} runs of "
-               "{:.0f} s\n",
-               lat.nodes, lat.rate_hz, lat.filter, lat.clients, lat.runs, lat.seconds);
+    fmt::print(
+        "latency: {} nodes x {:.0f} Hz, filter {}, {} clients on loopback TCP, {} runs of "
+        "{:.0f} s\n",
+        lat.nodes, lat.rate_hz, lat.filter, lat.clients, lat.runs, lat.seconds);
     std::vector<double> p50, p99, mx;
     for (int i = 0; i < lat.runs; ++i) {
       const HubLatencyRun r = hub_latency_run(lat);
-      fmt::print("  run {}: p50 {:7.1f} us  p99 {:7.1f} us  max {:8.1f} us  messages {}  dropped "
-                 "{}  gaps {}\n",
-                 i + 1, r.p50_us, r.p99_us, r.max_us, r.messages, r.dropped, r.gaps);
+      fmt::print(
+          "  run {}: p50 {:7.1f} us  p99 {:7.1f} us  max {:8.1f} us  messages {}  dropped "
+          "{}  gaps {}\n",
+          i + 1, r.p50_us, r.p99_us, r.max_us, r.messages, r.dropped, r.gaps);
       p50.push_back(r.p50_us);
       p99.push_back(r.p99_us);
       mx.push_back(r.max_us);
     }
     const double m99 = median(p99);
-    fmt::print("latency medians over runs: p50 {:.1f} us, p99 {:.1f} us (goal p99 <= 1000 us: {})\n",
-               median(p50), m99, m99 <= 1000 ? "met" : "missed");
+    fmt::print(
+        "latency medians over runs: p50 {:.1f} us, p99 {:.1f} us (goal p99 <= 1000 us: {})\n",
+        median(p50), m99, m99 <= 1000 ? "met" : "missed");
     if (m99 > 1000) rc = 1;
   }
   if (capacity) {
@@ -161,14 +166,16 @@ int run_hub_bench(const HubLatencyOptions& lat, const HubCapacityOptions& cap, b
       if (sched_setaffinity(0, sizeof set, &set) != 0)
         fmt::print(stderr, "warning: cannot pin to cpu {}\n", cap.cpu);
     }
-    fmt::print("capacity: {:.0f} Hz, filter {}, one client, {} pinned to cpu {}, {:.0f} s per probe\n",
-               cap.rate_hz, cap.filter, "hub and client", cap.cpu, cap.seconds);
+    fmt::print(
+        "capacity: {:.0f} Hz, filter {}, one client, {} pinned to cpu {}, {:.0f} s per probe\n",
+        cap.rate_hz, cap.filter, "hub and client", cap.cpu, cap.seconds);
     int lo = cap.lo, hi = cap.hi;  // lo sustained (assumed), hi not
     auto show = [](const HubCapacityProbe& p) {
-      fmt::print("  {:5d} nodes: {}  ticks {}/{}  received {}  dropped {}  gaps {}  late ticks {}  "
-                 "work {:.0f} us/tick\n",
-                 p.nodes, p.sustained ? "sustained" : "LOST     ", p.ticks, p.expected, p.received,
-                 p.dropped, p.gaps, p.late_ticks, p.mean_tick_work_us);
+      fmt::print(
+          "  {:5d} nodes: {}  ticks {}/{}  received {}  dropped {}  gaps {}  late ticks {}  "
+          "work {:.0f} us/tick\n",
+          p.nodes, p.sustained ? "sustained" : "LOST     ", p.ticks, p.expected, p.received,
+          p.dropped, p.gaps, p.late_ticks, p.mean_tick_work_us);
     };
     const HubCapacityProbe first = hub_capacity_probe(lo, cap);
     show(first);
@@ -182,9 +189,10 @@ int run_hub_bench(const HubLatencyOptions& lat, const HubCapacityOptions& cap, b
       show(p);
       (p.sustained ? lo : hi) = mid;
     }
-    fmt::print("capacity: {} nodes at {:.0f} Hz on one core with fusion and one client, no frame "
-               "lost (goal >= 500: {})\n",
-               lo, cap.rate_hz, lo >= 500 ? "met" : "missed");
+    fmt::print(
+        "capacity: {} nodes at {:.0f} Hz on one core with fusion and one client, no frame "
+        "lost (goal >= 500: {})\n",
+        lo, cap.rate_hz, lo >= 500 ? "met" : "missed");
   }
   return rc;
 }

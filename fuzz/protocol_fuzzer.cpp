@@ -17,10 +17,17 @@ namespace {
 void parse_payload(MsgType type, std::string_view payload) {
   try {
     switch (type) {
-      case MsgType::kHello: (void)parse_hello(payload); break;
-      case MsgType::kRequest: (void)parse_request(payload); break;
-      case MsgType::kData: (void)decode_data(payload); break;
-      default: break;
+      case MsgType::kHello:
+        (void)parse_hello(payload);
+        break;
+      case MsgType::kRequest:
+        (void)parse_request(payload);
+        break;
+      case MsgType::kData:
+        (void)decode_data(payload);
+        break;
+      default:
+        break;
     }
   } catch (const std::invalid_argument&) {
     // the answer to malformed input: an error, never a crash

@@ -9,5 +9,6 @@ apt-get install -y -qq --no-install-recommends \
   libgtest-dev libgmock-dev libbenchmark-dev \
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm \
   gnuplot-nox \
+  libboost-dev clang-14 libclang-rt-14-dev \
   >/dev/null
 echo "mimu: build dependencies installed"

@@ -122,11 +122,9 @@ TEST(HubCli, WatchSeesAllSevenNodesAndExitsZero) {
 TEST(HubCli, ClientRecordsWhatItReceivesAndTheHubStopsCleanlyOnSigterm) {
   const fs::path dir = temp_dir();
   const fs::path token_file = dir / "token.txt";
-  {
-    std::ofstream(token_file) << "cli-test-token-0123456789\n";
-  }
-  Child hub({MIMU_CLI_PATH, "hub", "--port", "0", "--nodes", "3", "--sim-loop", "3",
-             "--token-file", token_file.string()},
+  { std::ofstream(token_file) << "cli-test-token-0123456789\n"; }
+  Child hub({MIMU_CLI_PATH, "hub", "--port", "0", "--nodes", "3", "--sim-loop", "3", "--token-file",
+             token_file.string()},
             dir / "hub.txt");
   const std::string port = hub.wait_for(kListening);
   ASSERT_FALSE(port.empty()) << hub.output();

@@ -59,10 +59,10 @@ class SlowSink : public FrameSink {
   std::uint64_t n_ = 0;
 };
 
-SimChainOptions small_chain(int nodes = 7) {
+SimChainOptions small_chain(int nodes = 7, double loop_s = 2) {
   SimChainOptions o;
   o.nodes = nodes;
-  o.loop_s = 6;
+  o.loop_s = loop_s;
   return o;
 }
 
@@ -129,7 +129,8 @@ TEST(SimChain, MoreNodesThanSegmentsRepeatTheSegments) {
 }
 
 TEST(Pipeline, FusesEveryNodeCloseToTheTruth) {
-  auto src = std::make_unique<SimChainSource>(small_chain());
+  // 6 s of walk, 5 s of it fused: the standing rest, the ramp, then walking.
+  auto src = std::make_unique<SimChainSource>(small_chain(7, 6));
   SimChainSource* sim = src.get();
   const auto cals = src->calibrations();
   PipelineOptions po;

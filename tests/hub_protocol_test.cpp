@@ -114,8 +114,12 @@ TEST(Protocol, DataMessagesRoundTrip) {
     EXPECT_TRUE(d.nodes[0].has_mag);
     EXPECT_EQ(d.nodes[1].device_time_ns, -5);
     EXPECT_EQ(d.nodes[0].receive_time_ns, 1'000'000'000'002);
-    if (s == Stream::kRaw) EXPECT_FLOAT_EQ(d.nodes[0].v[0], 0.2f);
-    if (s == Stream::kCalibrated) EXPECT_FLOAT_EQ(d.nodes[0].v[0], 3.0f);
+    if (s == Stream::kRaw) {
+      EXPECT_FLOAT_EQ(d.nodes[0].v[0], 0.2f);
+    }
+    if (s == Stream::kCalibrated) {
+      EXPECT_FLOAT_EQ(d.nodes[0].v[0], 3.0f);
+    }
     if (s == Stream::kOrientation) {
       EXPECT_FLOAT_EQ(d.nodes[0].v[2], -0.5f);
       EXPECT_EQ(d.nodes[0].filter_flags, 0x30u);

@@ -37,7 +37,7 @@ fs::path temp_dir() {
 HubOptions test_hub(int nodes = 7) {
   HubOptions o;
   o.sim.nodes = nodes;
-  o.sim.loop_s = 4;
+  o.sim.loop_s = 2;
   o.server.port = 0;
   o.server.hello_timeout_s = 2;
   o.token = kToken;
@@ -145,7 +145,8 @@ TEST(HubServer, AClientSeesAllSevenOrientations) {
   ASSERT_EQ(msgs.size(), 50u);
   for (std::size_t k = 1; k < msgs.size(); ++k) EXPECT_EQ(msgs[k].tick, msgs[k - 1].tick + 1);
   for (const auto& n : msgs.back().nodes) {
-    const double norm = std::sqrt(n.v[0] * n.v[0] + n.v[1] * n.v[1] + n.v[2] * n.v[2] + n.v[3] * n.v[3]);
+    const double norm =
+        std::sqrt(n.v[0] * n.v[0] + n.v[1] * n.v[1] + n.v[2] * n.v[2] + n.v[3] * n.v[3]);
     EXPECT_NEAR(norm, 1.0, 1e-3);
     EXPECT_TRUE(n.fresh);
   }
@@ -278,7 +279,7 @@ TEST(HubServer, MalformedAndOversizedMessagesGetAnErrorThenTheConnectionCloses) 
     EXPECT_TRUE(c.closed()) << k.what;
   }
   // Before the hello: anything else, or a bad version.
-  for (const std::string first :
+  for (const std::string& first :
        {proto::encode_message(proto::MsgType::kRequest, R"({"op":"status"})"),
         proto::encode_message(proto::MsgType::kHello, R"({"protocol":"mimu-hub","version":2})")}) {
     const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
@@ -311,7 +312,8 @@ TEST(HubServer, AClientThatStopsReadingLosesOnlyItsOwnFrames) {
   ClientOptions so = client_of(h);
   so.receive_buffer_bytes = 4096;
   HubClient slow(so);
-  slow.subscribe("raw");  // ~1 MB/s it will not read
+  // ~9 MB/s it will not read: more than the kernel's socket buffers hold.
+  for (int i = 0; i < 20; ++i) slow.subscribe("raw");
   HubClient good(client_of(h));
   good.subscribe("orientation");
   const auto msgs = collect(good, 1500);  // 1.5 s while the other one sleeps
@@ -320,11 +322,15 @@ TEST(HubServer, AClientThatStopsReadingLosesOnlyItsOwnFrames) {
     ASSERT_EQ(msgs[k].tick, msgs[k - 1].tick + 1) << "the good client lost a frame";
   EXPECT_EQ(msgs.back().dropped, 0u);
   EXPECT_GT(h.server().status()["frames_dropped"].get<std::uint64_t>(), 0u);
-  // The slow client, reading again, is told how many it lost.
-  const auto late = collect(slow, 300);
-  ASSERT_FALSE(late.empty());
-  EXPECT_GT(late.back().dropped, 0u);
-  EXPECT_EQ(h.pipeline().status().late_ticks, h.pipeline().status().late_ticks);
+  // The slow client, reading again, is told how many it lost (once it has
+  // read what the socket buffers still held from before the drops).
+  std::uint32_t told = 0;
+  const auto until = std::chrono::steady_clock::now() + 10s;
+  while (told == 0 && std::chrono::steady_clock::now() < until) {
+    auto m = slow.next(200ms);
+    if (m && m->type == proto::MsgType::kData) told = proto::decode_data(m->payload).dropped;
+  }
+  EXPECT_GT(told, 0u);
   h.stop();
   expect_contiguous(recorded_ticks(o.record_file, 7));
 }
@@ -384,8 +390,13 @@ TEST(HubServer, ANodeThatDropsOutAndReturnsIsFlaggedRecordedAndPickedUpAgain) {
   std::ifstream in(o.record_file);
   std::string line;
   std::size_t missing = 0;
-  while (std::getline(in, line))
-    if (line.find(",1,1,0,") != std::string::npos) ++missing;  // node 1, status 1, not fresh
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    if (f.size() > 5 && f[3] == "1" && f[4] == "1" && f[5] == "0")
+      ++missing;  // node, status, fresh
+  }
   EXPECT_EQ(missing, 200u);
 }
 
@@ -423,8 +434,8 @@ TEST(HubServer, PluginsLoadByNameStreamDerivedValuesAndAFailingOneIsUnloaded) {
   ASSERT_EQ(st["plugin_failures"].size(), 1u) << st.dump();
   EXPECT_NE(st["plugin_failures"][0].get<std::string>().find("test_fail"), std::string::npos);
   EXPECT_EQ(c.request("plugin_list")["plugins"].size(), 1u);  // gyro_norm only
-  EXPECT_TRUE(c.request("plugin_unload", {{"id", id}}).value("ok", false));
-  EXPECT_FALSE(c.request("plugin_unload", {{"id", id}}).value("ok", true));
+  EXPECT_TRUE(c.request("plugin_unload", {{"plugin", id}}).value("ok", false));
+  EXPECT_FALSE(c.request("plugin_unload", {{"plugin", id}}).value("ok", true));
   expect_serving(h);
 }
 

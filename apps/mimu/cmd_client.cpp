@@ -18,7 +18,9 @@ namespace mimu::cli {
 namespace {
 
 std::atomic<bool> g_client_stop{false};
-void on_client_signal(int) { g_client_stop = true; }
+void on_client_signal(int) {
+  g_client_stop = true;
+}
 
 struct ClientArgs {
   std::string host = "127.0.0.1";
@@ -37,8 +39,9 @@ struct ClientArgs {
 };
 
 void write_csv_header(std::FILE* f, const std::string& stream) {
-  std::fprintf(f, "subscription,tick,time_ns,client_receive_ns,node,status,fresh,has_mag,counter,"
-                  "device_time_ns,receive_time_ns,");
+  std::fprintf(f,
+               "subscription,tick,time_ns,client_receive_ns,node,status,fresh,has_mag,counter,"
+               "device_time_ns,receive_time_ns,");
   if (stream == "orientation")
     std::fprintf(f, "qw,qx,qy,qz,filter_flags\n");
   else
@@ -68,8 +71,10 @@ int run_client(const ClientArgs& a) {
   if (!a.record.empty()) {
     out = std::fopen(a.record.c_str(), "w");
     if (!out) throw std::runtime_error(a.record + ": cannot create");
-    if (a.stream != "derived") write_csv_header(out, a.stream);
-    else std::fprintf(out, "tick,time_ns,source,name,node,value\n");
+    if (a.stream != "derived")
+      write_csv_header(out, a.stream);
+    else
+      std::fprintf(out, "tick,time_ns,source,name,node,value\n");
   }
   c.subscribe(a.stream, a.nodes, a.decimation);
   std::signal(SIGINT, on_client_signal);
@@ -102,14 +107,16 @@ int run_client(const ClientArgs& a) {
         }
       }
       if (!a.quiet && !out) {
-        std::string line = fmt::format("tick {:>8} {:>6.0f} Hz dropped {}:", d.tick, d.rate_hz,
-                                       d.dropped);
+        std::string line =
+            fmt::format("tick {:>8} {:>6.0f} Hz dropped {}:", d.tick, d.rate_hz, d.dropped);
         for (const auto& n : d.nodes) {
           if (d.stream == hub::proto::Stream::kOrientation)
-            line += fmt::format(" [{:+.3f} {:+.3f} {:+.3f} {:+.3f}]", n.v[0], n.v[1], n.v[2], n.v[3]);
+            line +=
+                fmt::format(" [{:+.3f} {:+.3f} {:+.3f} {:+.3f}]", n.v[0], n.v[1], n.v[2], n.v[3]);
           else
             line += fmt::format(" [g {:+.2f} {:+.2f} {:+.2f}]", n.v[0], n.v[1], n.v[2]);
-          if (n.status != hub::NodeStatus::kOk) line += fmt::format("(status {})", static_cast<int>(n.status));
+          if (n.status != hub::NodeStatus::kOk)
+            line += fmt::format("(status {})", static_cast<int>(n.status));
         }
         fmt::print("{}\n", line);
       }
@@ -140,7 +147,8 @@ int run_client(const ClientArgs& a) {
 void add_client_command(CLI::App& app) {
   auto a = std::make_shared<ClientArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "client", "Connect to a hub: status, one request, or print/record a stream (docs/protocol.md)");
+      "client",
+      "Connect to a hub: status, one request, or print/record a stream (docs/protocol.md)");
   cmd->add_option("--host", a->host, "Hub address")->capture_default_str();
   cmd->add_option("--port", a->port, "Hub port")->capture_default_str();
   cmd->add_option("--token-file", a->token_file, "The hub's token (needed to change the hub)");

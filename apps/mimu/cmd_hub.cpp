@@ -23,7 +23,9 @@ namespace mimu::cli {
 namespace {
 
 std::atomic<bool> g_stop{false};
-void on_signal(int) { g_stop = true; }
+void on_signal(int) {
+  g_stop = true;
+}
 
 struct HubArgs {
   std::string source = "sim";
@@ -95,10 +97,11 @@ struct Watcher {
           for (std::size_t i = 0; i < nodes; ++i) {
             const Eigen::Vector4d q(last[i][0], last[i][1], last[i][2], last[i][3]);
             const auto e = math::euler_zxy_from_quat<double>(q);
-            fmt::print("  {:<12} q=[{:+.3f} {:+.3f} {:+.3f} {:+.3f}]  yaw {:+7.1f}  pitch {:+6.1f}  "
-                       "roll {:+6.1f} deg\n",
-                       i < names.size() ? names[i] : std::to_string(i), q[0], q[1], q[2], q[3],
-                       e.yaw * 180 / M_PI, e.pitch * 180 / M_PI, e.roll * 180 / M_PI);
+            fmt::print(
+                "  {:<12} q=[{:+.3f} {:+.3f} {:+.3f} {:+.3f}]  yaw {:+7.1f}  pitch {:+6.1f}  "
+                "roll {:+6.1f} deg\n",
+                i < names.size() ? names[i] : std::to_string(i), q[0], q[1], q[2], q[3],
+                e.yaw * 180 / M_PI, e.pitch * 180 / M_PI, e.roll * 180 / M_PI);
           }
           std::fflush(stdout);
           in_second = 0;
@@ -152,8 +155,7 @@ int run_hub(const HubArgs& a) {
   std::atomic<bool> watch_stop{false};
   Watcher watcher;
   std::thread watch_thread;
-  if (a.watch)
-    watch_thread = std::thread([&] { watcher.run(h.port(), nodes.size(), watch_stop); });
+  if (a.watch) watch_thread = std::thread([&] { watcher.run(h.port(), nodes.size(), watch_stop); });
   const auto t0 = std::chrono::steady_clock::now();
   while (!g_stop) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -166,10 +168,11 @@ int run_hub(const HubArgs& a) {
   if (watch_thread.joinable()) watch_thread.join();
   const nlohmann::json st = h.control().status_json();
   h.stop();
-  fmt::print("mimu hub: stopped after {} ticks ({} late), max tick lag {:.2f} ms, mean work {:.1f} "
-             "us per tick\n",
-             st["ticks"].get<std::uint64_t>(), st["late_ticks"].get<std::uint64_t>(),
-             st["max_lag_ms"].get<double>(), st["mean_tick_work_us"].get<double>());
+  fmt::print(
+      "mimu hub: stopped after {} ticks ({} late), max tick lag {:.2f} ms, mean work {:.1f} "
+      "us per tick\n",
+      st["ticks"].get<std::uint64_t>(), st["late_ticks"].get<std::uint64_t>(),
+      st["max_lag_ms"].get<double>(), st["mean_tick_work_us"].get<double>());
   if (st["recording"].value("active", false))
     fmt::print("recorded {} frames to {} ({} dropped)\n",
                st["recording"]["frames"].get<std::uint64_t>(), a.record,
@@ -196,7 +199,8 @@ void add_hub_command(CLI::App& app) {
   cmd->add_option("--source", a->source, "Node source: sim | replay")
       ->check(CLI::IsMember({"sim", "replay"}))
       ->capture_default_str();
-  cmd->add_option("--replay", a->replay, "Recordings to replay, one per node (implies --source replay)");
+  cmd->add_option("--replay", a->replay,
+                  "Recordings to replay, one per node (implies --source replay)");
   cmd->add_option("--nodes", a->nodes, "Simulated nodes (segments repeat after 7)")
       ->capture_default_str();
   cmd->add_option("--rate", a->rate, "Node rate preset: 100, 200, 500, 1000 Hz")

@@ -133,21 +133,25 @@ class HttpSession : public FrameConsumer,
                                  {{"ok", false}, {"error", "the body must be a JSON object"}});
       }
     }
-    if (method == http::verb::get && path == "/api/status") return reply(control("status", {}, auth));
+    if (method == http::verb::get && path == "/api/status")
+      return reply(control("status", {}, auth));
     if (method == http::verb::get && path == "/api/nodes")
       return reply(control("list_nodes", {}, auth));
     if (method == http::verb::get && path == "/api/config") {
       const json s = control("status", {}, auth);
-      return reply({{"ok", true}, {"rate_hz", s["rate_hz"]}, {"rates", s["rates"]},
-                    {"filter", s["filter"]}, {"filters", s["filters"]},
+      return reply({{"ok", true},
+                    {"rate_hz", s["rate_hz"]},
+                    {"rates", s["rates"]},
+                    {"filter", s["filter"]},
+                    {"filters", s["filters"]},
                     {"running", s["running"]}});
     }
     if ((method == http::verb::put || method == http::verb::post) && path == "/api/config") {
       json out = {{"ok", true}};
       for (const char* k : {"rate", "filter"})
         if (body.contains(k)) {
-          const json r = control(std::string(k) == "rate" ? "set_rate" : "set_filter",
-                                 {{k, body[k]}}, auth);
+          const json r =
+              control(std::string(k) == "rate" ? "set_rate" : "set_filter", {{k, body[k]}}, auth);
           if (!r.value("ok", false)) return reply(r);
           out[k] = body[k];
         }
@@ -174,7 +178,9 @@ class HttpSession : public FrameConsumer,
     }
     send(code, j.dump(), "application/json", false);
   }
-  void reply_and_close(http::status st, const json& j) { send(st, j.dump(), "application/json", true); }
+  void reply_and_close(http::status st, const json& j) {
+    send(st, j.dump(), "application/json", true);
+  }
 
   void send(http::status st, std::string body, const std::string& type, bool close) {
     auto res = std::make_shared<http::response<http::string_body>>(st, 11);
@@ -236,9 +242,9 @@ class HttpSession : public FrameConsumer,
     for (const auto& f : frames) {
       json nodes = json::array();
       for (const auto& n : f->nodes) nodes.push_back({n.quat[0], n.quat[1], n.quat[2], n.quat[3]});
-      sse_out_ += "data: " +
-                  json{{"tick", f->tick}, {"time_ns", f->time_ns}, {"nodes", nodes}}.dump() +
-                  "\n\n";
+      sse_out_ +=
+          "data: " + json{{"tick", f->tick}, {"time_ns", f->time_ns}, {"nodes", nodes}}.dump() +
+          "\n\n";
     }
     if (sse_out_.empty()) return;
     sse_wbuf_.swap(sse_out_);

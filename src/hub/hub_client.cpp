@@ -45,9 +45,8 @@ HubClient::HubClient(const ClientOptions& opt) : timeout_(opt.timeout) {
   const int one = 1;
   setsockopt(fd_, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
 
-  nlohmann::json h = {{"protocol", proto::kProtocolName},
-                      {"version", proto::kVersion},
-                      {"client", opt.name}};
+  nlohmann::json h = {
+      {"protocol", proto::kProtocolName}, {"version", proto::kVersion}, {"client", opt.name}};
   if (opt.token) h["token"] = *opt.token;
   send(proto::MsgType::kHello, h.dump());
   proto::Message m;
@@ -59,7 +58,9 @@ HubClient::HubClient(const ClientOptions& opt) : timeout_(opt.timeout) {
   if (!hello_.is_object()) throw ClientError(where + ": the hub's hello is not JSON");
 }
 
-HubClient::~HubClient() { close(); }
+HubClient::~HubClient() {
+  close();
+}
 
 void HubClient::close() {
   if (fd_ >= 0) ::close(fd_);
@@ -102,8 +103,9 @@ bool HubClient::read_message(proto::Message& out, std::chrono::milliseconds time
       }
       return true;
     }
-    if (fd_ < 0) throw ClientError(hub_error_ ? "the hub closed the connection: " + *hub_error_
-                                              : std::string("the hub closed the connection"));
+    if (fd_ < 0)
+      throw ClientError(hub_error_ ? "the hub closed the connection: " + *hub_error_
+                                   : std::string("the hub closed the connection"));
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - clock::now());
     if (left.count() < 0) return false;
     pollfd p{fd_, POLLIN, 0};
@@ -159,7 +161,8 @@ std::optional<proto::Message> HubClient::next(std::chrono::milliseconds timeout)
   }
   proto::Message m;
   if (!read_message(m, timeout)) return std::nullopt;
-  if (m.type == proto::MsgType::kError) throw ClientError("the hub closed the connection: " + *hub_error_);
+  if (m.type == proto::MsgType::kError)
+    throw ClientError("the hub closed the connection: " + *hub_error_);
   return m;
 }
 

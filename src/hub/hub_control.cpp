@@ -22,8 +22,7 @@ const json& field(const json& body, const char* name) {
 std::size_t node_index(const json& body, std::size_t count) {
   const json& n = field(body, "node");
   if (!n.is_number_unsigned() || n.get<std::uint64_t>() >= count)
-    throw std::invalid_argument("field 'node' must be a node index below " +
-                                std::to_string(count));
+    throw std::invalid_argument("field 'node' must be a node index below " + std::to_string(count));
   return static_cast<std::size_t>(n.get<std::uint64_t>());
 }
 
@@ -67,7 +66,8 @@ sensor::NodeCalibration calibration_from_json(const json& j) {
 }  // namespace
 
 SinkFactory csv_sink_factory() {
-  return [](const std::filesystem::path& p, const std::vector<NodeInfo>&) -> std::unique_ptr<FrameSink> {
+  return [](const std::filesystem::path& p,
+            const std::vector<NodeInfo>&) -> std::unique_ptr<FrameSink> {
     if (p.extension() != ".csv")
       throw std::runtime_error(p.string() + ": this hub records CSV (.csv) only");
     return std::make_unique<CsvFrameSink>(p);
@@ -155,17 +155,18 @@ json HubControl::dispatch(const proto::Request& r) {
     if (!plugins_) throw std::runtime_error("this hub runs no plugins");
     if (r.op == "plugin_list") return {{"plugins", plugins_->list()}};
     if (r.op == "plugin_available") return {{"available", plugins_->available()}};
-    const json& name = field(b, r.op == "plugin_load" ? "name" : "id");
+    // The instance is "plugin": "id" is the request's own id.
+    const json& name = field(b, r.op == "plugin_load" ? "name" : "plugin");
     if (!name.is_string()) throw std::invalid_argument("plugin name/id must be a string");
     if (r.op == "plugin_load") {
       json config = b.value("config", json::object());
       if (!config.is_object()) throw std::invalid_argument("field 'config' must be an object");
       const auto st = pipeline_.status();
-      return {{"plugin", plugins_->load(name.get<std::string>(), config,
-                                        pipeline_.nodes().size(), st.rate_hz)}};
+      return {{"plugin", plugins_->load(name.get<std::string>(), config, pipeline_.nodes().size(),
+                                        st.rate_hz)}};
     }
     plugins_->unload(name.get<std::string>());
-    return {{"id", name}};
+    return {{"plugin", name}};
   }
   // subscribe / unsubscribe belong to a connection; the server answers them.
   throw std::invalid_argument("'" + r.op + "' is not a request of this channel");
@@ -173,8 +174,7 @@ json HubControl::dispatch(const proto::Request& r) {
 
 json HubControl::start_recording(const std::filesystem::path& path) {
   std::lock_guard lock(record_mutex_);
-  if (recording_)
-    throw std::runtime_error("already recording to " + record_path_.string());
+  if (recording_) throw std::runtime_error("already recording to " + record_path_.string());
   auto sink = opt_.sink_factory(path, pipeline_.nodes());
   recording_ = std::make_shared<QueuedSink>(std::move(sink), opt_.record_queue_frames);
   record_path_ = path;
@@ -193,8 +193,8 @@ json HubControl::stop_recording() {
   }
   pipeline_.remove_consumer(rec.get());
   rec->close();
-  json out = {{"file", path.string()}, {"frames", rec->frames_written()},
-              {"dropped", rec->dropped()}};
+  json out = {
+      {"file", path.string()}, {"frames", rec->frames_written()}, {"dropped", rec->dropped()}};
   if (!rec->error().empty()) out["error"] = rec->error();
   return out;
 }
@@ -203,7 +203,9 @@ json HubControl::nodes_json() const {
   json a = json::array();
   const auto nodes = pipeline_.nodes();
   for (std::size_t i = 0; i < nodes.size(); ++i)
-    a.push_back({{"index", i}, {"name", nodes[i].name}, {"model", nodes[i].model},
+    a.push_back({{"index", i},
+                 {"name", nodes[i].name},
+                 {"model", nodes[i].model},
                  {"serial", nodes[i].serial}});
   return a;
 }
@@ -214,17 +216,28 @@ json HubControl::status_json() const {
   const auto info = pipeline_.nodes();
   for (std::size_t i = 0; i < s.nodes.size(); ++i) {
     const auto& c = s.nodes[i];
-    nodes.push_back({{"index", i}, {"name", info[i].name}, {"ok", c.ok}, {"missing", c.missing},
-                     {"late", c.late}, {"corrupt", c.corrupt}, {"dropouts", c.dropouts},
-                     {"returns", c.returns}, {"present", c.present}});
+    nodes.push_back({{"index", i},
+                     {"name", info[i].name},
+                     {"ok", c.ok},
+                     {"missing", c.missing},
+                     {"late", c.late},
+                     {"corrupt", c.corrupt},
+                     {"dropouts", c.dropouts},
+                     {"returns", c.returns},
+                     {"present", c.present}});
   }
-  json j = {{"running", s.running},       {"ended", s.ended},
-            {"ticks", s.ticks},           {"rate_hz", s.rate_hz},
-            {"rates", rate_presets()},    {"filter", s.filter},
+  json j = {{"running", s.running},
+            {"ended", s.ended},
+            {"ticks", s.ticks},
+            {"rate_hz", s.rate_hz},
+            {"rates", rate_presets()},
+            {"filter", s.filter},
             {"filters", fusion::filter_names()},
-            {"late_ticks", s.late_ticks}, {"max_lag_ms", s.max_lag_ms},
+            {"late_ticks", s.late_ticks},
+            {"max_lag_ms", s.max_lag_ms},
             {"mean_tick_work_us", s.mean_tick_work_us},
-            {"nodes", nodes},             {"plugin_failures", s.stage_failures}};
+            {"nodes", nodes},
+            {"plugin_failures", s.stage_failures}};
   {
     std::lock_guard lock(record_mutex_);
     j["recording"] = recording_ ? json{{"active", true},

@@ -55,7 +55,9 @@ Pipeline::Pipeline(std::unique_ptr<NodeSource> source,
   last_frame_ = first;
 }
 
-Pipeline::~Pipeline() { shutdown(); }
+Pipeline::~Pipeline() {
+  shutdown();
+}
 
 void Pipeline::make_filters(const std::string& name, const nlohmann::json& params) {
   std::vector<NodeFusion> f(nodes_.size());
@@ -72,9 +74,7 @@ void Pipeline::launch() {
 
 void Pipeline::shutdown() {
   stop_ = true;
-  {
-    std::lock_guard lock(run_mutex_);
-  }
+  { std::lock_guard lock(run_mutex_); }
   run_cv_.notify_all();
   if (thread_.joinable()) thread_.join();
 }
@@ -147,9 +147,9 @@ PipelineStatus Pipeline::status() const {
 
 bool Pipeline::wait_for_ticks(std::uint64_t ticks, std::chrono::milliseconds timeout) const {
   std::unique_lock lock(status_mutex_);
-  return status_cv_.wait_for(lock, timeout,
-                             [&] { return status_.ticks >= ticks || status_.ended; }) &&
-         status_.ticks >= ticks;
+  return status_cv_.wait_for(lock, timeout, [&] {
+    return status_.ticks >= ticks || status_.ended;
+  }) && status_.ticks >= ticks;
 }
 
 void Pipeline::apply_pending() {
@@ -184,10 +184,18 @@ void Pipeline::process_tick(Frame& frame, const std::vector<RawNodeSample>& raw)
     NodeCounters& cnt = status_.nodes[i];
     const bool usable = r.status == NodeStatus::kOk || r.status == NodeStatus::kLate;
     switch (r.status) {
-      case NodeStatus::kOk: ++cnt.ok; break;
-      case NodeStatus::kMissing: ++cnt.missing; break;
-      case NodeStatus::kLate: ++cnt.late; break;
-      case NodeStatus::kCorrupt: ++cnt.corrupt; break;
+      case NodeStatus::kOk:
+        ++cnt.ok;
+        break;
+      case NodeStatus::kMissing:
+        ++cnt.missing;
+        break;
+      case NodeStatus::kLate:
+        ++cnt.late;
+        break;
+      case NodeStatus::kCorrupt:
+        ++cnt.corrupt;
+        break;
     }
     if (r.status == NodeStatus::kMissing && cnt.present) ++cnt.dropouts;
     if (usable && !cnt.present && cnt.dropouts > cnt.returns) ++cnt.returns;
@@ -245,8 +253,8 @@ void Pipeline::run() {
     if (has_pending_) apply_pending();
     const double rate = source_->rate();
     const auto now_tp = clock::now();
-    const double lag_ns =
-        static_cast<double>(std::chrono::duration_cast<std::chrono::nanoseconds>(now_tp - deadline).count());
+    const double lag_ns = static_cast<double>(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(now_tp - deadline).count());
 
     auto frame = std::make_shared<Frame>();
     frame->tick = tick;
@@ -284,8 +292,8 @@ void Pipeline::run() {
     consumers.clear();
 
     const double period_ns = 1e9 / rate;
-    const double work_ns =
-        static_cast<double>(std::chrono::duration_cast<std::chrono::nanoseconds>(clock::now() - now_tp).count());
+    const double work_ns = static_cast<double>(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(clock::now() - now_tp).count());
     {
       std::lock_guard lock(status_mutex_);
       status_.ticks = ++tick;

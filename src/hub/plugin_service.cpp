@@ -43,7 +43,9 @@ nlohmann::json BuiltinPlugins::list() const {
   return a;
 }
 
-std::vector<std::string> BuiltinPlugins::available() const { return {"gyro_norm", "test_fail"}; }
+std::vector<std::string> BuiltinPlugins::available() const {
+  return {"gyro_norm", "test_fail"};
+}
 
 void BuiltinPlugins::process(const Frame& frame, std::vector<ChannelValue>& out,
                              std::vector<std::string>& failures) {
@@ -58,8 +60,8 @@ void BuiltinPlugins::process(const Frame& frame, std::vector<ChannelValue>& out,
     }
     if (it->name == "gyro_norm")
       for (std::size_t n = 0; n < frame.nodes.size(); ++n)
-        out.push_back({it->id, "gyro_norm", static_cast<int>(n), frame.nodes[n].gyr.norm(),
-                       frame.tick});
+        out.push_back(
+            {it->id, "gyro_norm", static_cast<int>(n), frame.nodes[n].gyr.norm(), frame.tick});
     ++it;
   }
 }

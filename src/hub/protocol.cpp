@@ -10,7 +10,9 @@ namespace mimu::hub::proto {
 
 namespace {
 
-void put_u8(std::string& o, std::uint8_t v) { o.push_back(static_cast<char>(v)); }
+void put_u8(std::string& o, std::uint8_t v) {
+  o.push_back(static_cast<char>(v));
+}
 void put_u16(std::string& o, std::uint16_t v) {
   for (int i = 0; i < 2; ++i) o.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
 }
@@ -123,8 +125,8 @@ Hello parse_hello(std::string_view payload) {
   Hello h;
   const auto p = j.find("protocol");
   if (p == j.end() || !p->is_string() || p->get<std::string>() != kProtocolName)
-    throw std::invalid_argument(std::string("hello: field 'protocol' must be \"") +
-                                kProtocolName + "\"");
+    throw std::invalid_argument(std::string("hello: field 'protocol' must be \"") + kProtocolName +
+                                "\"");
   const auto v = j.find("version");
   if (v == j.end() || !v->is_number_integer())
     throw std::invalid_argument("hello: field 'version' must be an integer");
@@ -142,10 +144,10 @@ Hello parse_hello(std::string_view payload) {
 
 const std::vector<std::string>& request_ops() {
   static const std::vector<std::string> ops = {
-      "ping",         "status",       "list_nodes",     "start",          "stop",
-      "set_rate",     "set_filter",   "get_calibration", "set_calibration", "record_start",
-      "record_stop",  "plugin_load",  "plugin_unload",  "plugin_list",    "plugin_available",
-      "subscribe",    "unsubscribe"};
+      "ping",        "status",      "list_nodes",      "start",           "stop",
+      "set_rate",    "set_filter",  "get_calibration", "set_calibration", "record_start",
+      "record_stop", "plugin_load", "plugin_unload",   "plugin_list",     "plugin_available",
+      "subscribe",   "unsubscribe"};
   return ops;
 }
 
@@ -184,9 +186,12 @@ std::optional<Stream> stream_from_name(std::string_view name) {
 
 const char* stream_name(Stream s) {
   switch (s) {
-    case Stream::kRaw: return "raw";
-    case Stream::kCalibrated: return "calibrated";
-    case Stream::kOrientation: return "orientation";
+    case Stream::kRaw:
+      return "raw";
+    case Stream::kCalibrated:
+      return "calibrated";
+    case Stream::kOrientation:
+      return "orientation";
   }
   return "?";
 }
@@ -258,7 +263,8 @@ DataMessage decode_data(std::string_view payload) {
   for (auto& n : m.nodes) {
     n.index = static_cast<std::uint16_t>(r.uint(2));
     const auto st = static_cast<std::uint8_t>(r.uint(1));
-    if (st > 3) throw std::invalid_argument("data message: unknown node status " + std::to_string(st));
+    if (st > 3)
+      throw std::invalid_argument("data message: unknown node status " + std::to_string(st));
     n.status = static_cast<NodeStatus>(st);
     const auto bits = r.uint(1);
     n.fresh = (bits & 1) != 0;

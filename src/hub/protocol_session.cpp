@@ -17,7 +17,7 @@ constexpr std::uint8_t kDerivedStream = 0;  // a subscription to plugins' channe
 
 struct Subscription {
   std::uint32_t id = 0;
-  std::uint8_t stream = 0;  // proto::Stream or kDerivedStream
+  std::uint8_t stream = 0;           // proto::Stream or kDerivedStream
   std::vector<std::uint16_t> nodes;  // empty: all
   std::uint32_t decimation = 1;
 };
@@ -211,7 +211,8 @@ class ProtocolSession : public FrameConsumer,
     if (id == b.end() || !id->is_number_unsigned())
       throw std::invalid_argument("field 'subscription' must be a subscription id");
     std::lock_guard lock(mu_);
-    const auto n = std::erase_if(subs_, [&](const Subscription& s) { return s.id == id->get<std::uint64_t>(); });
+    const auto n = std::erase_if(
+        subs_, [&](const Subscription& s) { return s.id == id->get<std::uint64_t>(); });
     if (n == 0) throw std::invalid_argument("no such subscription");
     return {{"subscription", *id}};
   }
@@ -244,8 +245,8 @@ class ProtocolSession : public FrameConsumer,
             if (v.node >= 0 && !s->nodes.empty() &&
                 std::find(s->nodes.begin(), s->nodes.end(), v.node) == s->nodes.end())
               continue;
-            values.push_back({{"source", v.source}, {"name", v.name}, {"node", v.node},
-                              {"value", v.value}});
+            values.push_back(
+                {{"source", v.source}, {"name", v.name}, {"node", v.node}, {"value", v.value}});
           }
           const json msg = {{"subscription", id},
                             {"tick", p.ev.frame->tick},

@@ -7,9 +7,13 @@ namespace mimu::hub {
 QueuedSink::QueuedSink(std::unique_ptr<FrameSink> sink, std::size_t capacity)
     : sink_(std::move(sink)), queue_(capacity), thread_([this] { run(); }) {}
 
-QueuedSink::~QueuedSink() { close(); }
+QueuedSink::~QueuedSink() {
+  close();
+}
 
-void QueuedSink::offer(const FrameEvent& event) { queue_.push(event.frame); }
+void QueuedSink::offer(const FrameEvent& event) {
+  queue_.push(event.frame);
+}
 
 void QueuedSink::close() {
   if (closed_) return;

@@ -42,7 +42,9 @@ ReplaySource::ReplaySource(const ReplayOptions& opt) : rate_(0.0), loop_(opt.loo
   rate_.store(base_rate_);
 }
 
-bool ReplaySource::supports_rate(double hz) const { return decimation(base_rate_, hz) > 0; }
+bool ReplaySource::supports_rate(double hz) const {
+  return decimation(base_rate_, hz) > 0;
+}
 
 void ReplaySource::set_rate(double hz) {
   if (!supports_rate(hz))

@@ -22,19 +22,21 @@ class Sniffer : public std::enable_shared_from_this<Sniffer> {
   Sniffer(Server::Impl& srv, tcp::socket s) : srv_(srv), socket_(std::move(s)), timer_(srv.io) {}
   void run() {
     auto self = shared_from_this();
-    timer_.expires_after(std::chrono::milliseconds(static_cast<int>(srv_.opt.hello_timeout_s * 1000)));
+    timer_.expires_after(
+        std::chrono::milliseconds(static_cast<int>(srv_.opt.hello_timeout_s * 1000)));
     timer_.async_wait([self](boost::system::error_code ec) {
       if (!ec) self->socket_.close(ec);
     });
-    asio::async_read(socket_, asio::buffer(prefix_), [self](boost::system::error_code ec, std::size_t) {
-      self->timer_.cancel();
-      if (ec) return;
-      std::string p(self->prefix_.data(), self->prefix_.size());
-      if (looks_like_http(p))
-        start_http_session(self->srv_, std::move(self->socket_), std::move(p));
-      else
-        start_protocol_session(self->srv_, std::move(self->socket_), std::move(p));
-    });
+    asio::async_read(socket_, asio::buffer(prefix_),
+                     [self](boost::system::error_code ec, std::size_t) {
+                       self->timer_.cancel();
+                       if (ec) return;
+                       std::string p(self->prefix_.data(), self->prefix_.size());
+                       if (looks_like_http(p))
+                         start_http_session(self->srv_, std::move(self->socket_), std::move(p));
+                       else
+                         start_protocol_session(self->srv_, std::move(self->socket_), std::move(p));
+                     });
   }
 
  private:
@@ -64,7 +66,9 @@ Server::Server(HubControl& control, Pipeline& pipeline, ServerOptions opt)
   impl_->opt.io_threads = 1;
 }
 
-Server::~Server() { stop(); }
+Server::~Server() {
+  stop();
+}
 
 void Server::start() {
   Impl& s = *impl_;
@@ -111,7 +115,9 @@ void Server::stop() {
   s.control.set_server_status({});
 }
 
-std::uint16_t Server::port() const { return impl_->bound_port; }
+std::uint16_t Server::port() const {
+  return impl_->bound_port;
+}
 
 nlohmann::json Server::status() const {
   const Impl& s = *impl_;

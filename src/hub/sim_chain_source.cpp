@@ -51,8 +51,9 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz) 
     info_.push_back(ni);
     NodeState st;
     st.segment = seg;
-    st.position = chain == 0 ? 0.0 : std::fmod(loop_from_s * kBaseRateHz + 137.0 * chain,
-                                               static_cast<double>(loop_samples_));
+    st.position = chain == 0 ? 0.0
+                             : std::fmod(loop_from_s * kBaseRateHz + 137.0 * chain,
+                                         static_cast<double>(loop_samples_));
     // Each node's own clock: seconds of offset, tens of ppm of drift.
     st.clock_offset_ns = static_cast<std::int64_t>(1e9 * (1.0 + 0.37 * i));
     st.clock_drift = 1e-6 * (((i * 37) % 101) - 50);
@@ -62,7 +63,9 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz) 
   loop_from_ = static_cast<std::size_t>(loop_from_s * kBaseRateHz);
 }
 
-bool SimChainSource::supports_rate(double hz) const { return is_rate_preset(hz); }
+bool SimChainSource::supports_rate(double hz) const {
+  return is_rate_preset(hz);
+}
 
 void SimChainSource::set_rate(double hz) {
   if (!supports_rate(hz)) throw std::invalid_argument("sim chain: unsupported rate");

@@ -19,9 +19,9 @@
 namespace mimu::hub {
 
 struct HubOptions {
-  std::string source = "sim";              // sim | replay
-  SimChainOptions sim;                     // for source "sim"
-  std::vector<std::string> replay_files;   // for source "replay"
+  std::string source = "sim";             // sim | replay
+  SimChainOptions sim;                    // for source "sim"
+  std::vector<std::string> replay_files;  // for source "replay"
   bool replay_loop = false;
   PipelineOptions pipeline;                // filter (ekf2), speed
   ServerOptions server;                    // 127.0.0.1:7878

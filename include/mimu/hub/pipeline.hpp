@@ -46,9 +46,9 @@ struct PipelineOptions {
 
 struct NodeCounters {
   std::uint64_t ok = 0, missing = 0, late = 0, corrupt = 0;
-  std::uint64_t dropouts = 0;   // times the node went from delivering to silent
-  std::uint64_t returns = 0;    // times it came back after a drop-out
-  bool present = false;         // its last tick delivered a sample
+  std::uint64_t dropouts = 0;  // times the node went from delivering to silent
+  std::uint64_t returns = 0;   // times it came back after a drop-out
+  bool present = false;        // its last tick delivered a sample
 };
 
 struct PipelineStatus {
@@ -57,9 +57,9 @@ struct PipelineStatus {
   std::uint64_t ticks = 0;
   double rate_hz = 0;
   std::string filter;
-  std::uint64_t late_ticks = 0;   // ticks that started more than one period after their deadline
-  double max_lag_ms = 0;          // largest start delay of a tick against its deadline
-  double mean_tick_work_us = 0;   // mean time to process one tick
+  std::uint64_t late_ticks = 0;  // ticks that started more than one period after their deadline
+  double max_lag_ms = 0;         // largest start delay of a tick against its deadline
+  double mean_tick_work_us = 0;  // mean time to process one tick
   std::vector<NodeCounters> nodes;
   std::vector<std::string> stage_failures;  // messages of failed plugins, oldest first
 };

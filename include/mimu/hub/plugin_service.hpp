@@ -34,11 +34,12 @@ void check_plugin_name(const std::string& name);
 /// Plugins compiled into the hub: "gyro_norm" (per node |gyr|, rad/s, of the
 /// calibrated gyro) and "test_fail" (fails after config.frames frames, to
 /// exercise the failure path end to end).
-class BuiltinPlugins : public PluginService, public FrameStage,
+class BuiltinPlugins : public PluginService,
+                       public FrameStage,
                        public std::enable_shared_from_this<BuiltinPlugins> {
  public:
-  nlohmann::json load(const std::string& name, const nlohmann::json& config,
-                      std::size_t node_count, double rate_hz) override;
+  nlohmann::json load(const std::string& name, const nlohmann::json& config, std::size_t node_count,
+                      double rate_hz) override;
   void unload(const std::string& id) override;
   nlohmann::json list() const override;
   std::vector<std::string> available() const override;

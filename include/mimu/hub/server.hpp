@@ -19,12 +19,12 @@ class Pipeline;
 
 struct ServerOptions {
   std::string address = "127.0.0.1";
-  std::uint16_t port = 7878;             // 0: an ephemeral port (see Server::port())
+  std::uint16_t port = 7878;              // 0: an ephemeral port (see Server::port())
   std::size_t client_queue_frames = 256;  // per connection, then its oldest frames go
   std::size_t max_clients = 64;
-  double hello_timeout_s = 10.0;          // a connection that says nothing is closed
-  std::filesystem::path web_dir;          // static files under / (empty: none)
-  int io_threads = 1;                    // one: sessions need no strands (the acquisition has its own thread)
+  double hello_timeout_s = 10.0;  // a connection that says nothing is closed
+  std::filesystem::path web_dir;  // static files under / (empty: none)
+  int io_threads = 1;  // one: sessions need no strands (the acquisition has its own thread)
 };
 
 class Server {

@@ -29,7 +29,7 @@ struct SimChainOptions {
 
 class SimChainSource : public NodeSource {
  public:
-  /// Simulates the segments (about 0.07 s per simulated second per segment).
+  /// Simulates the segments (about 0.01 s of CPU per simulated second per segment).
   /// Throws std::invalid_argument for a bad option.
   explicit SimChainSource(const SimChainOptions& opt);
 
