@@ -11,7 +11,10 @@ get_target_property(_eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
 get_target_property(_json_inc nlohmann_json::nlohmann_json INTERFACE_INCLUDE_DIRECTORIES)
 set(_incs -I${PROJECT_SOURCE_DIR}/include)
 foreach(d ${_eigen_inc} ${_json_inc})
-  list(APPEND _incs -isystem ${d})
+  # /usr/include is clang's own system folder: naming it again breaks #include_next.
+  if(NOT d STREQUAL "/usr/include")
+    list(APPEND _incs -isystem ${d})
+  endif()
 endforeach()
 set(MIMU_FUZZER ${CMAKE_CURRENT_BINARY_DIR}/protocol_fuzzer)
 add_custom_command(
