@@ -25,8 +25,10 @@ double median(std::vector<double> v) {
   return percentile(std::move(v), 0.5);
 }
 
-hub::HubOptions bench_hub(int nodes, double rate, const std::string& filter) {
+hub::HubOptions bench_hub(int nodes, double rate, const std::string& filter, int rt) {
   hub::HubOptions h;
+  h.pipeline.realtime_priority = rt;
+  h.server.realtime_priority = rt;
   h.sim.nodes = nodes;
   h.sim.rate_hz = rate;
   h.sim.loop_s = 6;
@@ -45,7 +47,8 @@ struct ClientTally {
 
 // Receives orientation messages until `stop`; one latency per message.
 void receive(std::uint16_t port, int nodes, std::atomic<bool>& stop, ClientTally& t,
-             std::atomic<int>& ready) {
+             std::atomic<int>& ready, int rt) {
+  (void)hub::make_thread_realtime(rt);
   hub::ClientOptions co;
   co.port = port;
   hub::HubClient c(co);
@@ -70,7 +73,7 @@ void receive(std::uint16_t port, int nodes, std::atomic<bool>& stop, ClientTally
 }  // namespace
 
 HubLatencyRun hub_latency_run(const HubLatencyOptions& o) {
-  hub::Hub h(bench_hub(o.nodes, o.rate_hz, o.filter));
+  hub::Hub h(bench_hub(o.nodes, o.rate_hz, o.filter, o.realtime_priority));
   h.start();
   std::atomic<bool> stop{false};
   std::atomic<int> ready{0};
@@ -78,7 +81,8 @@ HubLatencyRun hub_latency_run(const HubLatencyOptions& o) {
   std::vector<std::thread> threads;
   for (int i = 0; i < o.clients; ++i)
     threads.emplace_back(receive, h.port(), o.nodes, std::ref(stop),
-                         std::ref(tallies[static_cast<std::size_t>(i)]), std::ref(ready));
+                         std::ref(tallies[static_cast<std::size_t>(i)]), std::ref(ready),
+                         o.realtime_priority);
   while (ready < o.clients) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(o.seconds * 1000)));
   stop = true;
@@ -101,12 +105,13 @@ HubLatencyRun hub_latency_run(const HubLatencyOptions& o) {
 HubCapacityProbe hub_capacity_probe(int nodes, const HubCapacityOptions& o) {
   HubCapacityProbe p;
   p.nodes = nodes;
-  hub::Hub h(bench_hub(nodes, o.rate_hz, o.filter));
+  hub::Hub h(bench_hub(nodes, o.rate_hz, o.filter, o.realtime_priority));
   h.start();
   std::atomic<bool> stop{false};
   std::atomic<int> ready{0};
   ClientTally t;
-  std::thread th(receive, h.port(), nodes, std::ref(stop), std::ref(t), std::ref(ready));
+  std::thread th(receive, h.port(), nodes, std::ref(stop), std::ref(t), std::ref(ready),
+                 o.realtime_priority);
   while (ready < 1) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   const auto t0 = h.pipeline().status().ticks;
   const auto start = std::chrono::steady_clock::now();
@@ -139,8 +144,10 @@ int run_hub_bench(const HubLatencyOptions& lat, const HubCapacityOptions& cap, b
   if (latency) {
     fmt::print(
         "latency: {} nodes x {:.0f} Hz, filter {}, {} clients on loopback TCP, {} runs of "
-        "{:.0f} s\n",
-        lat.nodes, lat.rate_hz, lat.filter, lat.clients, lat.runs, lat.seconds);
+        "{:.0f} s, {}\n",
+        lat.nodes, lat.rate_hz, lat.filter, lat.clients, lat.runs, lat.seconds,
+        lat.realtime_priority > 0 ? fmt::format("SCHED_FIFO priority {}", lat.realtime_priority)
+                                  : std::string("normal scheduling"));
     std::vector<double> p50, p99, mx;
     for (int i = 0; i < lat.runs; ++i) {
       const HubLatencyRun r = hub_latency_run(lat);

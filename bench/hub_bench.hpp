@@ -18,6 +18,7 @@ struct HubLatencyOptions {
   double seconds = 3;
   int runs = 5;
   std::string filter = "ekf2";
+  int realtime_priority = 0;  // SCHED_FIFO for acquisition, I/O and client threads (0: normal)
 };
 
 struct HubLatencyRun {
@@ -34,6 +35,7 @@ struct HubCapacityOptions {
   int cpu = 0;  // pinned to this core (-1: not pinned)
   int lo = 7, hi = 8192;
   std::string filter = "ekf2";
+  int realtime_priority = 0;
 };
 
 struct HubCapacityProbe {

@@ -49,6 +49,7 @@ struct HubArgs {
   std::uint64_t seed = 1;
   double sim_loop = 20;
   std::size_t queue = 256;
+  int realtime = 0;
 };
 
 /// The --watch client: a real TCP client of the hub that prints, once per
@@ -127,6 +128,8 @@ int run_hub(const HubArgs& a) {
   o.pipeline.filter = a.filter;
   if (!a.params_file.empty()) o.pipeline.filter_params = read_json_file(a.params_file);
   o.pipeline.speed = a.speed;
+  o.pipeline.realtime_priority = a.realtime;
+  o.server.realtime_priority = a.realtime;
   o.server.address = a.address;
   if (a.port < 0 || a.port > 65535) throw std::invalid_argument("--port: 0 to 65535");
   o.server.port = static_cast<std::uint16_t>(a.port);
@@ -228,6 +231,9 @@ void add_hub_command(CLI::App& app) {
   cmd->add_option("--seed", a->seed, "Simulation seed")->capture_default_str();
   cmd->add_option("--sim-loop", a->sim_loop, "Seconds of simulated walk played in a loop")
       ->capture_default_str();
+  cmd->add_option("--realtime", a->realtime,
+                  "SCHED_FIFO priority of acquisition and I/O threads (0: normal scheduling)")
+      ->capture_default_str();
   cmd->add_option("--client-queue", a->queue, "Frames queued per client before its oldest go")
       ->capture_default_str();
 
@@ -250,8 +256,12 @@ void add_hub_command(CLI::App& app) {
       ->capture_default_str();
   b->add_option("--max-nodes", cap->hi, "Upper end of the capacity search")->capture_default_str();
   b->add_option("--filter", lat->filter, "Filter")->capture_default_str();
+  b->add_option("--realtime", lat->realtime_priority,
+                "SCHED_FIFO priority of the hub's and clients' threads (0: normal)")
+      ->capture_default_str();
   b->callback([=] {
     cap->filter = lat->filter;
+    cap->realtime_priority = lat->realtime_priority;
     const int rc = bench::run_hub_bench(*lat, *cap, *which != "capacity", *which != "latency");
     if (rc != 0) throw CLI::RuntimeError(rc);
   });

@@ -1,5 +1,7 @@
 #include "mimu/hub/pipeline.hpp"
 
+#include <pthread.h>
+#include <sched.h>
 #include <time.h>
 
 #include <algorithm>
@@ -26,6 +28,13 @@ const std::vector<double>& rate_presets() {
 bool is_rate_preset(double hz) {
   const auto& r = rate_presets();
   return std::find(r.begin(), r.end(), hz) != r.end();
+}
+
+bool make_thread_realtime(int priority) {
+  if (priority <= 0) return true;
+  sched_param sp{};
+  sp.sched_priority = std::min(priority, 99);
+  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0;
 }
 
 std::int64_t hub_now_ns() {
@@ -237,6 +246,10 @@ void Pipeline::process_tick(Frame& frame, const std::vector<RawNodeSample>& raw)
 
 void Pipeline::run() {
   using clock = std::chrono::steady_clock;
+  if (!make_thread_realtime(opt_.realtime_priority)) {
+    std::lock_guard lock(status_mutex_);
+    status_.stage_failures.push_back("realtime priority refused by the system; running as normal");
+  }
   std::vector<RawNodeSample> raw;
   std::uint64_t tick = 0;
   auto deadline = clock::now();

@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 
+#include "mimu/hub/pipeline.hpp"
 #include "server_impl.hpp"
 
 namespace mimu::hub {
@@ -87,7 +88,10 @@ void Server::start() {
   s.acceptor = std::move(acc);
   s.control.set_server_status([this] { return status(); });
   s.accept();
-  for (int i = 0; i < s.opt.io_threads; ++i) s.threads.emplace_back([&s] { s.io.run(); });
+  for (int i = 0; i < s.opt.io_threads; ++i) s.threads.emplace_back([&s] {
+      (void)make_thread_realtime(s.opt.realtime_priority);
+      s.io.run();
+    });
 }
 
 void Server::stop() {

@@ -37,11 +37,16 @@ bool is_rate_preset(double hz);
 /// latency against it).
 std::int64_t hub_now_ns();
 
+/// Puts the calling thread under SCHED_FIFO at `priority` (1-99); false when
+/// the system refuses (no CAP_SYS_NICE / rtprio limit). 0 does nothing.
+bool make_thread_realtime(int priority);
+
 struct PipelineOptions {
   std::string filter = "ekf2";
   nlohmann::json filter_params = nlohmann::json::object();
   double speed = 1.0;  // tick pacing: 1 real time, 2 twice as fast, 0 as fast as possible
   bool start_running = true;
+  int realtime_priority = 0;  // SCHED_FIFO priority of the acquisition thread (0: normal)
 };
 
 struct NodeCounters {
