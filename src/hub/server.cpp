@@ -88,7 +88,8 @@ void Server::start() {
   s.acceptor = std::move(acc);
   s.control.set_server_status([this] { return status(); });
   s.accept();
-  for (int i = 0; i < s.opt.io_threads; ++i) s.threads.emplace_back([&s] {
+  for (int i = 0; i < s.opt.io_threads; ++i)
+    s.threads.emplace_back([&s] {
       (void)make_thread_realtime(s.opt.realtime_priority);
       s.io.run();
     });

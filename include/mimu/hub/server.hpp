@@ -23,7 +23,7 @@ struct ServerOptions {
   std::size_t client_queue_frames = 256;  // per connection, then its oldest frames go
   std::size_t max_clients = 64;
   double hello_timeout_s = 10.0;  // a connection that says nothing is closed
-  int realtime_priority = 0;               // SCHED_FIFO priority of the I/O thread (0: normal)
+  int realtime_priority = 0;      // SCHED_FIFO priority of the I/O thread (0: normal)
   std::filesystem::path web_dir;  // static files under / (empty: none)
   int io_threads = 1;  // one: sessions need no strands (the acquisition has its own thread)
 };
