@@ -11,5 +11,6 @@ apt-get install -y -qq --no-install-recommends \
   gnuplot-nox \
   libmosquitto-dev mosquitto \
   python3 python3-dev python3-numpy python3-pytest python3-matplotlib pybind11-dev \
+  libboost-dev clang-14 libclang-rt-14-dev \
   >/dev/null
 echo "mimu: build dependencies installed"

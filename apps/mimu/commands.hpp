@@ -27,6 +27,8 @@ void add_collect_command(CLI::App& app);
 void add_body_command(CLI::App& app);
 void add_export_command(CLI::App& app);
 void add_plot_command(CLI::App& app);
+void add_hub_command(CLI::App& app);
+void add_client_command(CLI::App& app);
 
 // Shared helpers (common.cpp).
 

@@ -25,6 +25,8 @@ int main(int argc, char** argv) {
   mimu::cli::add_body_command(app);
   mimu::cli::add_export_command(app);
   mimu::cli::add_plot_command(app);
+  mimu::cli::add_hub_command(app);
+  mimu::cli::add_client_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
