@@ -5,6 +5,7 @@
 // the hub's CSV recorder; after the merge the same test runs with the HDF5
 // recorder (kRecordingExtensions, docs/hub.md).
 #include <gtest/gtest.h>
+#include <hdf5.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -100,9 +101,33 @@ std::vector<std::uint64_t> csv_ticks(const fs::path& p) {
   return t;
 }
 
-/// The recorders the kill -9 test runs with (append ".hdf5" after the merge,
-/// with its reader below).
-const std::vector<std::string> kRecordingExtensions = {".csv"};
+// The ticks of an HDF5 hub recording (recorder.hpp: the root dataset
+// "tick"), read the way a reader opens a file whose writer was killed.
+std::vector<std::uint64_t> hdf5_ticks(const fs::path& p) {
+  std::vector<std::uint64_t> t;
+  const hid_t f = H5Fopen(p.string().c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT);
+  if (f < 0) return t;
+  const hid_t d = H5Dopen2(f, "tick", H5P_DEFAULT);
+  if (d >= 0) {
+    const hid_t sp = H5Dget_space(d);
+    hsize_t n = 0;
+    H5Sget_simple_extent_dims(sp, &n, nullptr);
+    t.resize(static_cast<std::size_t>(n));
+    if (n > 0 && H5Dread(d, H5T_NATIVE_UINT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) < 0)
+      t.clear();
+    H5Sclose(sp);
+    H5Dclose(d);
+  }
+  H5Fclose(f);
+  return t;
+}
+
+std::vector<std::uint64_t> recorded_ticks(const fs::path& p) {
+  return p.extension() == ".hdf5" ? hdf5_ticks(p) : csv_ticks(p);
+}
+
+/// The recorders the kill -9 test runs with: CSV, and HDF5 in SWMR mode.
+const std::vector<std::string> kRecordingExtensions = {".csv", ".hdf5"};
 
 }  // namespace
 
@@ -159,7 +184,7 @@ TEST(HubCli, KillNineDuringRecordingLosesAtMostOneSecond) {
     const fs::path rec = dir / ("killed" + ext);
     Child hub({MIMU_CLI_PATH, "hub", "--port", "0", "--nodes", "7", "--sim-loop", "3", "--record",
                rec.string()},
-              dir / "killed.txt");
+              dir / ("killed" + ext + ".txt"));
     const std::string port = hub.wait_for(kListening);
     ASSERT_FALSE(port.empty()) << hub.output();
     // A client follows the hub's ticks up to the kill: what the hub had
@@ -184,8 +209,8 @@ TEST(HubCli, KillNineDuringRecordingLosesAtMostOneSecond) {
     kill(hub.pid, SIGKILL);
     EXPECT_EQ(hub.wait_exit(), 128 + SIGKILL);
     follower.join();
-    const auto ticks = csv_ticks(rec);
-    ASSERT_FALSE(ticks.empty());
+    const auto ticks = recorded_ticks(rec);
+    ASSERT_FALSE(ticks.empty()) << ext;
     EXPECT_EQ(ticks.front(), 0u);
     for (std::size_t i = 1; i < ticks.size(); ++i)
       ASSERT_EQ(ticks[i], ticks[i - 1] + 1) << "gap in the recording after tick " << ticks[i - 1];

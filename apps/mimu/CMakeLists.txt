@@ -9,3 +9,6 @@ endif()
 target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_BROAD_DIR="${MIMU_BROAD_DIR}")
 install(TARGETS mimu_cli RUNTIME DESTINATION bin)
 target_compile_definitions(mimu_cli PRIVATE MIMU_BODY_MODEL_DIR="${PROJECT_SOURCE_DIR}/config/body")
+# The hub loads plugins only from configured folders; by default the one the
+# build puts its own plugins in (plugins/CMakeLists.txt).
+target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_PLUGIN_DIR="${CMAKE_BINARY_DIR}/plugins")

@@ -4,6 +4,8 @@
 // prints what it receives; `mimu hub bench` measures latency and capacity.
 #include <fmt/format.h>
 
+#include <filesystem>
+
 #include <atomic>
 #include <csignal>
 #include <thread>
@@ -11,6 +13,7 @@
 #include "commands.hpp"
 #include "mimu/hub/hub.hpp"
 #include "mimu/hub/hub_client.hpp"
+#include "mimu/hub/hub_glue.hpp"
 #include "mimu/hub/token.hpp"
 #include "mimu/math/euler.hpp"
 
@@ -117,6 +120,8 @@ struct Watcher {
 
 int run_hub(const HubArgs& a) {
   hub::HubOptions o;
+  o.plugin_service = hub::plugin_host_service;
+  o.sink_factory = hub::hdf5_or_csv_sink_factory();
   o.source = a.source;
   if (!a.replay.empty()) o.source = "replay";
   o.replay_files = a.replay;
@@ -139,6 +144,9 @@ int run_hub(const HubArgs& a) {
   o.record_dir = a.record_dir;
   o.record_file = a.record;
   for (const auto& d : a.plugin_dirs) o.plugin_dirs.emplace_back(d);
+  // Without --plugin-dir: the build's own plugins (tremor, cadence, joint_angles).
+  if (a.plugin_dirs.empty() && std::filesystem::is_directory(MIMU_DEFAULT_PLUGIN_DIR))
+    o.plugin_dirs.emplace_back(MIMU_DEFAULT_PLUGIN_DIR);
   if (o.source == "sim")
     fmt::print("mimu hub: simulating {} node(s) of the lower-body '{}' scenario...\n", a.nodes,
                o.sim.scenario);
@@ -216,7 +224,8 @@ void add_hub_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--port", a->port, "TCP port (0: any free port)")->capture_default_str();
   cmd->add_option("--token-file", a->token_file, "Read the access token from this file");
-  cmd->add_option("--plugin-dir", a->plugin_dirs, "Folders plugins may be loaded from");
+  cmd->add_option("--plugin-dir", a->plugin_dirs,
+                  "Folders plugins may be loaded from (default: the build's plugins folder)");
   cmd->add_option("--record", a->record, "Record every frame to this file from the start (.csv)");
   cmd->add_option("--record-dir", a->record_dir, "Folder for recordings clients start")
       ->capture_default_str();

@@ -224,6 +224,9 @@ json HubControl::status_json() const {
                      {"corrupt", c.corrupt},
                      {"dropouts", c.dropouts},
                      {"returns", c.returns},
+                     {"clock_offset_ns", c.clock_offset_ns},
+                     {"clock_drift_ppm", c.clock_drift_ppm},
+                     {"clock_residual_ns", c.clock_residual_ns},
                      {"present", c.present}});
   }
   json j = {{"running", s.running},

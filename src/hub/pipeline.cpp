@@ -53,6 +53,7 @@ Pipeline::Pipeline(std::unique_ptr<NodeSource> source,
   calibrations_.resize(nodes_.size());
   pending_cal_.resize(nodes_.size());
   last_mag_.assign(nodes_.size(), Eigen::Vector3d::Constant(std::nan("")));
+  clocks_.resize(nodes_.size());
   make_filters(opt_.filter, opt_.filter_params);
   running_ = opt_.start_running;
   status_.running = opt_.start_running;
@@ -216,6 +217,12 @@ void Pipeline::process_tick(Frame& frame, const std::vector<RawNodeSample>& raw)
       nf.filter_flags = 0;
       continue;
     }
+    // Each node's clock offset and drift against the hub's receive clock.
+    ClockModel& clock = clocks_[i];
+    clock.add(r.device_time_ns, r.receive_time_ns);
+    cnt.clock_offset_ns = clock.offset_ns();
+    cnt.clock_drift_ppm = clock.drift_ppm();
+    cnt.clock_residual_ns = clock.residual_rms_ns();
     const sensor::NodeCalibration& cal = calibrations_[i];
     NodeFusion& fu = fusion_[i];
     nf.raw = r;

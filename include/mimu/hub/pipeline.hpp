@@ -22,6 +22,7 @@
 
 #include "mimu/fusion/filter.hpp"
 #include "mimu/fusion/static_gyro_bias.hpp"
+#include "mimu/hub/clock_model.hpp"
 #include "mimu/hub/frame_sink.hpp"
 #include "mimu/hub/node_source.hpp"
 #include "mimu/sensor/calibration.hpp"
@@ -54,6 +55,9 @@ struct NodeCounters {
   std::uint64_t dropouts = 0;  // times the node went from delivering to silent
   std::uint64_t returns = 0;   // times it came back after a drop-out
   bool present = false;        // its last tick delivered a sample
+  // The node clock against the hub's (clock_model.hpp): hub receive time =
+  // device time + offset, drifting by drift_ppm; residual of the fit.
+  double clock_offset_ns = 0, clock_drift_ppm = 0, clock_residual_ns = 0;
 };
 
 struct PipelineStatus {
@@ -122,6 +126,7 @@ class Pipeline {
 
   // Pipeline-thread state.
   std::vector<NodeFusion> fusion_;
+  std::vector<ClockModel> clocks_;  // per node: device clock -> hub clock
   std::vector<sensor::NodeCalibration> calibrations_;
   std::shared_ptr<const Frame> last_frame_;
   bool use_bias_ = true, skip_mag_repeats_ = true;

@@ -1,21 +1,11 @@
-// hub_glue_pending.cpp.txt: the hub core's use of the devices part
-// (PluginHost, Recorder, ClockModel), written against their declared APIs
-// and not compiled until both branches are merged. To enable it:
-//   1. git mv src/hub/hub_glue_pending.cpp.txt src/hub/hub_glue.cpp
-//   2. create include/mimu/hub/hub_glue.hpp with the two declarations marked
-//      PUBLIC below (namespace mimu::hub; include "mimu/hub/hub.hpp").
-//   3. apps/mimu/cmd_hub.cpp, run_hub(), after `hub::HubOptions o;`:
-//        o.plugin_service = hub::plugin_host_service;
-//        o.sink_factory = hub::hdf5_or_csv_sink_factory();
-//      (tests keep the built-in plugins and the CSV sink unless they set these.)
-//   4. tests/hub_cli_test.cpp: add ".hdf5" to kRecordingExtensions and read
-//      that file with the devices part's hub-recording reader in csv_ticks()'s place.
-//   5. ClockModel: see the last section of this file (pipeline.hpp/.cpp, status).
+// The hub core's use of the devices part: the PluginHost behind the hub's
+// plugin seam, the HDF5 SWMR Recorder as a recording sink.
+#include "mimu/hub/hub_glue.hpp"
+
 #include <filesystem>
 #include <memory>
 #include <mutex>
 
-#include "mimu/hub/clock_model.hpp"
 #include "mimu/hub/hub.hpp"
 #include "mimu/hub/plugin_host.hpp"
 #include "mimu/hub/recorder.hpp"
@@ -32,11 +22,13 @@ class PluginHostService : public PluginService,
  public:
   explicit PluginHostService(std::vector<std::filesystem::path> dirs) : host_(std::move(dirs)) {}
 
-  nlohmann::json load(const std::string& name, const nlohmann::json& config,
-                      std::size_t node_count, double rate_hz) override {
+  nlohmann::json load(const std::string& name, const nlohmann::json& config, std::size_t node_count,
+                      double rate_hz) override {
     check_plugin_name(name);  // the host refuses too; refuse before it sees the name
     const PluginInfo i = host_.load(name, config, node_count, rate_hz);
-    return {{"id", i.id},           {"name", i.name}, {"version", i.version},
+    return {{"id", i.id},
+            {"name", i.name},
+            {"version", i.version},
             {"description", i.description}};  // never the path: clients do not see the disk
   }
   void unload(const std::string& id) override { host_.unload(id); }
@@ -61,7 +53,6 @@ class PluginHostService : public PluginService,
   std::vector<DerivedValue> scratch_;  // pipeline thread only
 };
 
-// PUBLIC: std::shared_ptr<PluginService> plugin_host_service(const HubOptions&);
 std::shared_ptr<PluginService> plugin_host_service(const HubOptions& o) {
   return std::make_shared<PluginHostService>(o.plugin_dirs);
 }
@@ -81,7 +72,6 @@ class RecorderSink : public FrameSink {
   Recorder rec_;
 };
 
-// PUBLIC: SinkFactory hdf5_or_csv_sink_factory();
 SinkFactory hdf5_or_csv_sink_factory() {
   return [](const std::filesystem::path& p,
             const std::vector<NodeInfo>& nodes) -> std::unique_ptr<FrameSink> {
@@ -90,20 +80,5 @@ SinkFactory hdf5_or_csv_sink_factory() {
     return csv_sink_factory()(p, nodes);
   };
 }
-
-// ---- Clocks: one ClockModel per node --------------------------------------
-// In Pipeline (pipeline.hpp), add `std::vector<ClockModel> clocks_;` sized to
-// the node count in the constructor, and in process_tick, for every usable
-// sample:
-//     clocks_[i].add(r.device_time_ns, r.receive_time_ns);
-// then, under status_mutex_, copy into NodeCounters (add the fields
-// `double clock_offset_ns, clock_drift_ppm, clock_residual_ns;`):
-//     cnt.clock_offset_ns = clocks_[i].offset_ns();
-//     cnt.clock_drift_ppm = clocks_[i].drift_ppm();
-//     cnt.clock_residual_ns = clocks_[i].residual_rms_ns();
-// and in HubControl::status_json per node: {"clock_offset_ns", ...}, {"clock_drift_ppm", ...}.
-// Counter wrap (uint16) is the caller's: the device time is already 64-bit here.
-// The sim chain gives each node a known offset (1 s + 0.37 s * i) and drift
-// ((i*37 % 101) - 50 ppm): a test can check the estimate against them.
 
 }  // namespace mimu::hub
