@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -269,6 +270,68 @@ TEST(ClockSync, AFollowerHubTracksADriftingMasterThroughTheBrokerWithin1ms) {
       worst * 1e-3, e.drift_ppm(), 40.0 - (-80.0),
       static_cast<double>(e.best_round_trip_ns()) * 1e-3);
   EXPECT_LT(worst, 1e6);  // the goal: below 1 ms
+}
+
+}  // namespace
+
+namespace {
+
+// Runs a command line, its output into `log`; returns the exit status.
+int run_logged(const std::string& cmd, const std::filesystem::path& log) {
+  return std::system((cmd + " > " + log.string() + " 2>&1").c_str());
+}
+
+std::uint64_t published_frames(const std::filesystem::path& log) {
+  std::ifstream in(log);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto at = line.find("published ");
+    if (at != std::string::npos && line.find(" frames to the broker") != std::string::npos)
+      return std::stoull(line.substr(at + 10));
+  }
+  return 0;
+}
+
+TEST(MqttBroker, TwoRealHubsPublishSynchronisedAndTheCollectorMergesEveryFrame) {
+  LocalBroker broker;
+  const std::string b = broker.address().to_string();
+  CollectorOptions co;
+  co.broker = broker.address();
+  co.hubs = {"upper", "lower"};
+  co.max_wait = 2000ms;  // the lower hub joins after its clock sync
+  Collector collector(co);
+  const auto dir = std::filesystem::temp_directory_path();
+  const auto upper_log = dir / "mimu_hub_upper.log", lower_log = dir / "mimu_hub_lower.log";
+  const std::string hub = std::string(MIMU_CLI_PATH) + " hub --port 0 --nodes 7 --mqtt " + b;
+  std::thread upper([&] {
+    EXPECT_EQ(run_logged(hub + " --hub-id upper --sync-serve --duration 4", upper_log), 0);
+  });
+  std::this_thread::sleep_for(1500ms);  // the master answers sync requests first
+  std::thread lower([&] {
+    EXPECT_EQ(run_logged(hub + " --hub-id lower --sync-master upper --duration 2", lower_log), 0);
+  });
+  upper.join();
+  lower.join();
+  const std::uint64_t n_upper = published_frames(upper_log), n_lower = published_frames(lower_log);
+  ASSERT_GT(n_upper, 3000u) << upper_log;
+  ASSERT_GT(n_lower, 1500u) << lower_log;
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::uint64_t got = 0;
+    for (const auto& h : collector.status().hubs) got += h.frames;
+    if (got >= n_upper + n_lower) break;
+    std::this_thread::sleep_for(20ms);
+  }
+  collector.stop();
+  const auto st = collector.status();
+  ASSERT_EQ(st.hubs.size(), 2u);
+  for (const auto& h : st.hubs) {
+    EXPECT_EQ(h.frames, h.hub == "upper" ? n_upper : n_lower) << h.hub;
+    EXPECT_EQ(h.lost, 0u) << h.hub;
+    EXPECT_EQ(h.first_tick, 0u) << h.hub;
+  }
+  EXPECT_EQ(st.bad_messages, 0u);
+  EXPECT_EQ(st.infos.at("upper").at("nodes").size(), 7u);
 }
 
 }  // namespace

@@ -14,8 +14,10 @@
 #include "mimu/hub/hub.hpp"
 #include "mimu/hub/hub_client.hpp"
 #include "mimu/hub/hub_glue.hpp"
+#include "mimu/hub/queued_sink.hpp"
 #include "mimu/hub/token.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/net/hub_publisher.hpp"
 
 #ifdef MIMU_HAVE_BENCH
 #include "../../bench/hub_bench.hpp"
@@ -53,6 +55,10 @@ struct HubArgs {
   double sim_loop = 20;
   std::size_t queue = 256;
   int realtime = 0;
+  std::string mqtt;  // broker HOST:PORT to publish orientations to
+  std::string hub_id = "hub";
+  std::string sync_master;  // follow this hub's clock (over the broker)
+  bool sync_serve = false;  // answer other hubs' clock-sync requests
 };
 
 /// The --watch client: a real TCP client of the hub that prints, once per
@@ -153,12 +159,43 @@ int run_hub(const HubArgs& a) {
   std::fflush(stdout);
 
   hub::Hub h(o);
-  h.start();
   const auto nodes = h.pipeline().nodes();
+  // Past one machine (docs/mqtt.md): publish to a broker behind the hub's
+  // own bounded queue; optionally serve or follow a master hub's clock.
+  std::unique_ptr<net::SyncMaster> sync_master;
+  std::shared_ptr<net::SyncFollower> sync_follower;
+  std::shared_ptr<hub::QueuedSink> mqtt_sink;
+  std::string publishing;
+  if (!a.mqtt.empty()) {
+    const net::BrokerAddress broker = net::BrokerAddress::parse(a.mqtt);
+    if (a.sync_serve)
+      sync_master = std::make_unique<net::SyncMaster>(broker, a.hub_id, net::steady_clock_ns());
+    if (!a.sync_master.empty()) {
+      sync_follower = std::make_shared<net::SyncFollower>(broker, a.hub_id, a.sync_master,
+                                                          net::steady_clock_ns());
+      if (!sync_follower->wait_ready(std::chrono::seconds(5)))
+        throw std::runtime_error(
+            fmt::format("mimu hub: no clock-sync replies from master hub '{}' via {} within 5 s",
+                        a.sync_master, broker.to_string()));
+    }
+    net::PublisherOptions po;
+    po.hub_id = a.hub_id;
+    po.broker = broker;
+    for (const auto& n : nodes) po.node_names.push_back(n.name);
+    mqtt_sink = std::make_shared<hub::QueuedSink>(
+        std::make_unique<net::MqttFrameSink>(po, sync_follower), 4000);
+    h.pipeline().add_consumer(mqtt_sink);
+    publishing = fmt::format(
+        "publishing to mqtt://{} as mimu/v1/{}/orientation{}", broker.to_string(), a.hub_id,
+        sync_follower ? fmt::format(" on hub {}'s clock", a.sync_master) : std::string());
+  }
+  h.start();  // after the broker sink, so that it publishes from tick 0
   fmt::print("mimu hub: {} nodes ({}), {:.0f} Hz, filter {}, listening on {}:{}\n", nodes.size(),
              o.source, h.pipeline().status().rate_hz, a.filter, a.address, h.port());
   fmt::print("token: {}{}\n", h.token(), a.token_file.empty() ? " (generated)" : " (from file)");
   if (!a.record.empty()) fmt::print("recording to {}\n", a.record);
+  if (!publishing.empty()) fmt::print("{}\n", publishing);
+
   std::fflush(stdout);
 
   std::signal(SIGINT, on_signal);
@@ -178,7 +215,13 @@ int run_hub(const HubArgs& a) {
   watch_stop = true;
   if (watch_thread.joinable()) watch_thread.join();
   const nlohmann::json st = h.control().status_json();
+  if (mqtt_sink) h.pipeline().remove_consumer(mqtt_sink.get());
   h.stop();
+  if (mqtt_sink) {
+    mqtt_sink->close();
+    fmt::print("published {} frames to the broker ({} dropped)\n", mqtt_sink->frames_written(),
+               mqtt_sink->dropped());
+  }
   fmt::print(
       "mimu hub: stopped after {} ticks ({} late), max tick lag {:.2f} ms, mean work {:.1f} "
       "us per tick\n",
@@ -227,6 +270,12 @@ void add_hub_command(CLI::App& app) {
   cmd->add_option("--plugin-dir", a->plugin_dirs,
                   "Folders plugins may be loaded from (default: the build's plugins folder)");
   cmd->add_option("--record", a->record, "Record every frame to this file from the start (.csv)");
+  cmd->add_option("--mqtt", a->mqtt, "Publish orientations to this MQTT broker (HOST:PORT)");
+  cmd->add_option("--hub-id", a->hub_id, "This hub's id in the broker's topics")
+      ->capture_default_str();
+  cmd->add_option("--sync-master", a->sync_master,
+                  "Stamp frames on this master hub's clock (estimated over the broker)");
+  cmd->add_flag("--sync-serve", a->sync_serve, "Be a clock master for other hubs");
   cmd->add_option("--record-dir", a->record_dir, "Folder for recordings clients start")
       ->capture_default_str();
   cmd->add_option("--web-dir", a->web_dir, "Serve static files from this folder under /");
