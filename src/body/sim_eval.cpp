@@ -16,6 +16,29 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 
+// Runs fn(i) for every i < n on this thread and one helper (the node
+// simulations and fusions are independent; the machine has 2 cores). The
+// first error of any node is rethrown here, after both threads are done.
+template <class Fn>
+void for_each_node_on_two_threads(std::size_t n, Fn fn) {
+  std::vector<std::exception_ptr> errors(n);
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t i = next++; i < n; i = next++) {
+      try {
+        fn(i);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  std::thread helper(worker);
+  worker();
+  helper.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
 }  // namespace
 
 Quatd sim_to_isb() {
@@ -67,37 +90,24 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
   s.truth_segment_in_sensor.resize(n);
   s.recordings.resize(n);
   s.sensor_calibrations.resize(n);
-  std::vector<std::exception_ptr> errors(n);
-  std::atomic<std::size_t> next{0};
-  auto worker = [&] {
-    for (std::size_t i = next++; i < n; i = next++) {
-      try {
-        const sim::NodeOutput out = sim::simulate_node(sc, index[i], so);
-        s.recordings[i] = io::to_recording(out);
-        s.sensor_calibrations[i] = out.calibration;
-        eval::RunOptions ro;
-        ro.filter = opt.filter;
-        ro.calibration = out.calibration;
-        ro.use_magnetometer = opt.use_magnetometer;
-        s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
-        const Quatd mount = sc.nodes[index[i]].mount;
-        const Quatd q_c =
-            math::quat_multiply<double>(math::quat_conjugate<double>(mount), sim_to_isb());
-        s.truth_segment_in_sensor[i] = q_c;
-        s.truth.names[i] = model.segments[i].name;
-        auto& q = s.truth.quats[i];
-        q.reserve(out.quat.size());
-        for (const auto& qs : out.quat) q.push_back(math::quat_multiply<double>(qs, q_c));
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    }
-  };
-  std::thread helper(worker);
-  worker();
-  helper.join();
-  for (const auto& e : errors)
-    if (e) std::rethrow_exception(e);
+  for_each_node_on_two_threads(n, [&](std::size_t i) {
+    const sim::NodeOutput out = sim::simulate_node(sc, index[i], so);
+    s.recordings[i] = io::to_recording(out);
+    s.sensor_calibrations[i] = out.calibration;
+    eval::RunOptions ro;
+    ro.filter = opt.filter;
+    ro.calibration = out.calibration;
+    ro.use_magnetometer = opt.use_magnetometer;
+    s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
+    const Quatd mount = sc.nodes[index[i]].mount;
+    const Quatd q_c =
+        math::quat_multiply<double>(math::quat_conjugate<double>(mount), sim_to_isb());
+    s.truth_segment_in_sensor[i] = q_c;
+    s.truth.names[i] = model.segments[i].name;
+    auto& q = s.truth.quats[i];
+    q.reserve(out.quat.size());
+    for (const auto& qs : out.quat) q.push_back(math::quat_multiply<double>(qs, q_c));
+  });
   s.truth.rate_hz = s.nodes.front().rate_hz;
   s.truth.time_s = s.nodes.front().time_s;
   s.analytic_right.reserve(s.truth.time_s.size());
@@ -106,26 +116,13 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
 }
 
 void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer) {
-  std::vector<std::exception_ptr> errors(s.nodes.size());
-  std::atomic<std::size_t> next{0};
-  auto worker = [&] {
-    for (std::size_t i = next++; i < s.nodes.size(); i = next++) {
-      try {
-        eval::RunOptions ro;
-        ro.filter = filter;
-        ro.calibration = s.sensor_calibrations[i];
-        ro.use_magnetometer = use_magnetometer;
-        s.nodes[i] = fuse_node(s.recordings[i], s.model.segments[i].node, ro);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    }
-  };
-  std::thread helper(worker);
-  worker();
-  helper.join();
-  for (const auto& e : errors)
-    if (e) std::rethrow_exception(e);
+  for_each_node_on_two_threads(s.nodes.size(), [&](std::size_t i) {
+    eval::RunOptions ro;
+    ro.filter = filter;
+    ro.calibration = s.sensor_calibrations[i];
+    ro.use_magnetometer = use_magnetometer;
+    s.nodes[i] = fuse_node(s.recordings[i], s.model.segments[i].node, ro);
+  });
 }
 
 const ChannelError* SessionEvaluation::find(const std::string& channel) const {

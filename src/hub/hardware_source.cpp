@@ -20,6 +20,25 @@ std::int64_t steady_ns() {
       .count();
 }
 
+// Gyro and accelerometer every sample; the magnetometer, a slower single-
+// measurement device, every `mag_every` samples: read the finished
+// measurement, start the next.
+template <class Magnetometer>
+void read_imu_and_mag(InvenSenseImu& imu, Magnetometer& mag, std::uint64_t& reads,
+                      std::uint64_t mag_every, RawNodeSample& out) {
+  const ImuSample s = imu.read();
+  out.gyr = s.gyr;
+  out.acc = s.acc;
+  out.has_mag = false;
+  if (++reads % mag_every == 0) {
+    if (auto h = mag.read()) {
+      out.mag = *h;
+      out.has_mag = true;
+    }
+    mag.start();
+  }
+}
+
 }  // namespace
 
 // --- MPU-9150 node ------------------------------------------------------------
@@ -51,18 +70,7 @@ void Mpu9150Node::configure(double rate_hz) {
 }
 
 void Mpu9150Node::read(RawNodeSample& out) {
-  const ImuSample s = imu_.read();
-  out.gyr = s.gyr;
-  out.acc = s.acc;
-  out.has_mag = false;
-  // One single measurement per mag period: read the finished one, start the next.
-  if (++reads_ % mag_every_ == 0) {
-    if (auto h = mag_.read()) {
-      out.mag = *h;
-      out.has_mag = true;
-    }
-    mag_.start();
-  }
+  read_imu_and_mag(imu_, mag_, reads_, mag_every_, out);
 }
 
 // --- ICM-20602 node -----------------------------------------------------------
@@ -92,17 +100,7 @@ void Icm20602Node::configure(double rate_hz) {
 }
 
 void Icm20602Node::read(RawNodeSample& out) {
-  const ImuSample s = imu_.read();
-  out.gyr = s.gyr;
-  out.acc = s.acc;
-  out.has_mag = false;
-  if (++reads_ % mag_every_ == 0) {
-    if (auto h = mag_.read()) {
-      out.mag = *h;
-      out.has_mag = true;
-    }
-    mag_.start();
-  }
+  read_imu_and_mag(imu_, mag_, reads_, mag_every_, out);
 }
 
 // --- The chain ----------------------------------------------------------------
