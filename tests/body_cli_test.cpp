@@ -3,7 +3,9 @@
 // back, the CSV and the BVH.
 #include <gtest/gtest.h>
 
+
 #include <unistd.h>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +16,7 @@
 #include "mimu/body/bvh.hpp"
 #include "mimu/body/recording_store.hpp"
 #include "mimu/body/sim_eval.hpp"
+#include "mimu/io/opensense.hpp"
 #include "mimu/io/readers.hpp"
 
 namespace {
@@ -117,6 +120,18 @@ TEST_F(BodyCli, CalibrateStoreAnglesAndBvh) {
   EXPECT_EQ(b.channel_count(), 24u);
   EXPECT_EQ(b.frame_count, (samples + 1) / 2);
   EXPECT_NEAR(b.frame_time_s, 0.02, 1e-9);
+
+  // OpenSense: one <segment>_imu column per segment of the model, every sample.
+  const std::string sto = (dir_ / "walk.sto").string();
+  r = run("body sto " + base() + " --calibration " + cal + " -o " + sto);
+  ASSERT_EQ(r.status, 0) << r.output;
+  const auto t = mimu::io::read_opensense_sto(sto);
+  ASSERT_EQ(t.names.size(), 7u);
+  EXPECT_EQ(t.names.front(), "pelvis");
+  EXPECT_NE(std::find(t.names.begin(), t.names.end(), "shank_r"), t.names.end());
+  EXPECT_EQ(t.time_s.size(), samples);
+  EXPECT_NEAR(t.rate_hz, 1.0 / b.frame_time_s * 2.0, 1e-6);
+  for (const auto& col : t.quats) EXPECT_NEAR(col[samples / 2].norm(), 1.0, 1e-9);
 }
 
 TEST_F(BodyCli, MissingNodeFilesAreNamed) {

@@ -12,6 +12,7 @@
 #include "mimu/body/recording_store.hpp"
 #include "mimu/body/session_files.hpp"
 #include "mimu/body/sim_eval.hpp"
+#include "mimu/io/opensense.hpp"
 #include "mimu/plot/plot.hpp"
 
 namespace mimu::cli {
@@ -111,6 +112,23 @@ void run_bvh(const SessionArgs& a) {
              (seg.size() + static_cast<std::size_t>(a.decimate) - 1) /
                  static_cast<std::size_t>(a.decimate),
              seg.rate_hz / a.decimate);
+}
+
+// OpenSim OpenSense orientations, one `<segment>_imu` column per segment of
+// the model (io/opensense.hpp): the segment frames after the sensor-to-segment
+// calibration, so that OpenSense's IMU placer sees each segment's own frame.
+void run_sto(const SessionArgs& a) {
+  const Session s = load_session(a);
+  const auto cal = session_calibration(a, s);
+  const auto seg = body::segment_orientations(s.model, cal, body::match_nodes(s.model, s.nodes));
+  io::OrientationTable t;
+  t.rate_hz = seg.rate_hz;
+  t.time_s = seg.time_s;
+  t.names = seg.names;
+  t.quats = seg.quats;
+  io::write_opensense_sto(a.output, t);
+  fmt::print("{}: {} segments ({}), {} rows at {:g} Hz\n", a.output, t.names.size(),
+             fmt::join(t.names, ", "), t.time_s.size(), t.rate_hz);
 }
 
 struct EvalArgs {
@@ -272,6 +290,15 @@ void add_body_command(CLI::App& app) {
   bvh->add_option("--decimate", ba->decimate, "Write every N-th sample")
       ->check(CLI::PositiveNumber);
   bvh->callback([ba] { run_bvh(*ba); });
+
+  auto sa = std::make_shared<SessionArgs>();
+  CLI::App* sto = body->add_subcommand(
+      "sto", "OpenSim OpenSense orientations (.sto), one <segment>_imu column per segment");
+  add_session_options(sto, *sa);
+  sto->add_option("--calibration", sa->calibration,
+                  "Body calibration JSON (default: the one stored in the recording)");
+  sto->add_option("-o,--output", sa->output, ".sto file to write")->required();
+  sto->callback([sa] { run_sto(*sa); });
 
   auto ea = std::make_shared<EvalArgs>();
   CLI::App* ev = body->add_subcommand(
