@@ -144,6 +144,18 @@ TEST(HubCli, WatchSeesAllSevenNodesAndExitsZero) {
   EXPECT_NE(s.find("frames/s"), std::string::npos);
 }
 
+TEST(HubCli, RegisterSourceRunsTheChainThroughTheDrivers) {
+  // The simulated chain read through the MPU-9150/ICM-20602 drivers from
+  // simulated register maps: the same pipeline, all 7 nodes, 0 frames dropped.
+  const fs::path out = temp_dir() / "registers.txt";
+  Child c({MIMU_CLI_PATH, "hub", "--port", "0", "--source", "registers", "--duration", "2",
+           "--watch", "--sim-loop", "5"},
+          out);
+  ASSERT_EQ(c.wait_exit(), 0) << c.output();
+  EXPECT_NE(c.output().find("saw 7/7 nodes"), std::string::npos) << c.output();
+  EXPECT_NE(c.output().find("7 nodes (registers)"), std::string::npos) << c.output();
+}
+
 TEST(HubCli, ClientRecordsWhatItReceivesAndTheHubStopsCleanlyOnSigterm) {
   const fs::path dir = temp_dir();
   const fs::path token_file = dir / "token.txt";

@@ -250,8 +250,10 @@ void add_hub_command(CLI::App& app) {
   auto a = std::make_shared<HubArgs>();
   CLI::App* cmd = app.add_subcommand(
       "hub", "Run the hub: acquire, calibrate, fuse, record and serve over TCP (docs/hub.md)");
-  cmd->add_option("--source", a->source, "Node source: sim | replay")
-      ->check(CLI::IsMember({"sim", "replay"}))
+  cmd->add_option("--source", a->source,
+                  "Node source: sim | registers (the simulated chain read through the real "
+                  "drivers from simulated register maps; plays --sim-loop seconds once) | replay")
+      ->check(CLI::IsMember({"sim", "registers", "replay"}))
       ->capture_default_str();
   cmd->add_option("--replay", a->replay,
                   "Recordings to replay, one per node (implies --source replay)");

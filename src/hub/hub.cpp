@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 
+#include "mimu/hub/register_chain_source.hpp"
 #include "mimu/hub/replay_source.hpp"
 #include "mimu/hub/token.hpp"
 
@@ -25,8 +26,12 @@ Hub::Hub(HubOptions opt) : opt_(std::move(opt)) {
         is_rate_preset(opt_.sim.rate_hz))
       rs->set_rate(opt_.sim.rate_hz);
     source = std::move(rs);
+  } else if (opt_.source == "registers") {
+    auto rc = std::make_unique<RegisterChainSource>(opt_.sim);
+    cals = rc->calibrations();
+    source = std::move(rc);
   } else {
-    throw std::invalid_argument("source '" + opt_.source + "': use sim or replay");
+    throw std::invalid_argument("source '" + opt_.source + "': use sim, registers or replay");
   }
   pipeline_ = std::make_unique<Pipeline>(std::move(source), cals, opt_.pipeline);
   plugins_ = opt_.plugin_service ? opt_.plugin_service(opt_) : std::make_shared<BuiltinPlugins>();
