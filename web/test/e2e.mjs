@@ -1,0 +1,250 @@
+// End-to-end test of the hub's live web view (docs/web.md): starts a real
+// `mimu hub` with 7 simulated nodes, opens the page in Debian's headless
+// Chromium (driven by playwright-core, no browser download) and checks that
+// the page connects, shows 7 nodes, that its orientations match the hub's own
+// stream, that Stop/Start/Record from the page take effect, and that the
+// screenshots are not blank.
+// Usage: node web/test/e2e.mjs --mimu PATH/mimu --web-dir DIR [--out DIR] [--chromium PATH]
+import { spawn } from 'node:child_process';
+import { mkdtempSync, mkdirSync, rmSync, existsSync, statSync, writeFileSync } from 'node:fs';
+import http from 'node:http';
+import { tmpdir } from 'node:os';
+import { join, resolve } from 'node:path';
+import { chromium } from 'playwright-core';
+
+const args = Object.fromEntries(
+  process.argv.slice(2).reduce((acc, a, i, all) => (a.startsWith('--') ? [...acc, [a.slice(2), all[i + 1]]] : acc), []),
+);
+if (!args.mimu || !args['web-dir']) {
+  console.error('usage: e2e.mjs --mimu PATH --web-dir DIR [--out DIR] [--chromium PATH]');
+  process.exit(2);
+}
+const webDir = resolve(args['web-dir']);
+const outDir = resolve(args.out || join(webDir, '..', 'web-test'));
+const chromePath = args.chromium || '/usr/bin/chromium';
+mkdirSync(outDir, { recursive: true });
+
+let passed = 0, failed = 0;
+function check(name, ok, detail = '') {
+  if (ok) passed++;
+  else failed++;
+  console.log(`${ok ? 'ok  ' : 'FAIL'} ${name}${detail ? ` — ${detail}` : ''}`);
+  return ok;
+}
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+async function until(what, fn, ms = 10000) {
+  const t = Date.now();
+  for (;;) {
+    const v = await fn().catch(() => undefined);
+    if (v) return v;
+    if (Date.now() - t > ms) throw new Error(`timed out waiting for ${what}`);
+    await sleep(100);
+  }
+}
+
+// ---- the hub --------------------------------------------------------------
+const work = mkdtempSync(join(tmpdir(), 'mimu-web-e2e-'));
+const hub = spawn(args.mimu, ['hub', '--port', '0', '--web-dir', webDir, '--record-dir', work], {
+  stdio: ['ignore', 'pipe', 'pipe'],
+});
+let hubOut = '';
+hub.stdout.on('data', (d) => { hubOut += d; });
+hub.stderr.on('data', (d) => { hubOut += d; });
+let browser = null;
+const cleanup = async () => {
+  await browser?.close().catch(() => {});
+  hub.kill('SIGTERM');
+  rmSync(work, { recursive: true, force: true });
+};
+const watchdog = setTimeout(async () => {
+  console.error('FAIL: the test took longer than 80 s');
+  await cleanup();
+  process.exit(1);
+}, 80000);
+
+function getJson(port, path, method = 'GET', token) {
+  return new Promise((res, rej) => {
+    const req = http.request({ host: '127.0.0.1', port, path, method,
+      headers: token ? { Authorization: `Bearer ${token}` } : {} }, (r) => {
+      let b = '';
+      r.on('data', (d) => { b += d; });
+      r.on('end', () => { try { res(JSON.parse(b)); } catch (e) { rej(e); } });
+    });
+    req.on('error', rej);
+    req.end();
+  });
+}
+
+// The hub's own SSE stream, kept as tick -> quaternions.
+function hubStream(port) {
+  const frames = new Map();
+  const req = http.get({ host: '127.0.0.1', port, path: '/api/stream?hz=100' }, (r) => {
+    let buf = '';
+    r.setEncoding('utf8');
+    r.on('data', (d) => {
+      buf += d;
+      let i;
+      while ((i = buf.indexOf('\n\n')) >= 0) {
+        const ev = buf.slice(0, i);
+        buf = buf.slice(i + 2);
+        if (!ev.startsWith('data: ')) continue;
+        const f = JSON.parse(ev.slice(6));
+        frames.set(f.tick, f);
+        if (frames.size > 3000) frames.delete(frames.keys().next().value);
+      }
+    });
+  });
+  req.on('error', () => {});
+  return { frames, close: () => req.destroy() };
+}
+
+// Angle between two unit quaternions [w,x,y,z], degrees (q and -q alike).
+function angleDeg(a, b) {
+  const na = Math.hypot(...a), nb = Math.hypot(...b);
+  const d = Math.abs(a.reduce((s, v, k) => s + v * b[k], 0)) / (na * nb);
+  return (2 * Math.acos(Math.min(1, d)) * 180) / Math.PI;
+}
+
+// Width, height of a PNG from its IHDR.
+const pngSize = (buf) => [buf.readUInt32BE(16), buf.readUInt32BE(20)];
+
+async function screenshot(page, name) {
+  const file = join(outDir, name);
+  const buf = await page.screenshot({ path: file, fullPage: true });
+  const [w, h] = pngSize(buf);
+  check(`screenshot ${name}`, buf.subarray(1, 4).toString() === 'PNG' && buf.length > 30000 && w >= 1200 && h >= 700,
+    `${(buf.length / 1024).toFixed(0)} KiB, ${w}x${h}, ${file}`);
+  return buf;
+}
+
+// Distinct colours of the 3D canvas (read back; preserveDrawingBuffer is on).
+const canvasColours = (page) => page.evaluate(() => {
+  const src = document.querySelector('[data-testid=canvas3d]');
+  if (!src) return 0;
+  const c = document.createElement('canvas');
+  c.width = 240; c.height = 120;
+  const g = c.getContext('2d');
+  g.drawImage(src, 0, 0, c.width, c.height);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  const seen = new Set();
+  for (let i = 0; i < d.length; i += 4) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+  return seen.size;
+});
+
+try {
+  const port = await until('the hub to listen', async () => Number(/listening on [\d.]+:(\d+)/.exec(hubOut)?.[1]), 20000);
+  const token = await until('the token', async () => /token: (\S+)/.exec(hubOut)?.[1], 5000);
+  console.log(`hub on port ${port}`);
+  const stream = hubStream(port);
+
+  // A fresh profile per run (launchPersistentContext passes it as --user-data-dir).
+  browser = await chromium.launchPersistentContext(join(work, 'chromium-profile'), {
+    executablePath: chromePath,
+    viewport: { width: 1400, height: 900 },
+    headless: true,
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+      '--disable-background-networking', '--disable-component-update', '--disable-sync',
+      '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
+  });
+  const page = browser.pages()[0] || await browser.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  // The wrong-token check below makes the browser log its 401; anything else counts.
+  page.on('console', (m) => { if (m.type() === 'error' && !/status of 401/.test(m.text())) errors.push(m.text()); });
+  await page.goto(`http://127.0.0.1:${port}/?token=${token}`);
+
+  // Connects and shows 7 nodes.
+  await until('the page to connect', () => page.evaluate(() => window.mimu?.connected && window.mimu.frames > 5), 15000);
+  check('page connects to the stream', true);
+  check('WebGL available', await page.evaluate(() => window.mimu.webgl));
+  const labels = await page.locator('[data-testid=node-label]').allTextContents();
+  check('7 node labels in the 3D view', labels.length === 7, labels.join(', '));
+  check('labels are the hub\'s node names', labels[0] === 'pelvis' && labels.includes('foot_l'));
+  await until('the status', () => page.evaluate(() => document.querySelector('[data-testid=status-nodes]').textContent === '7 / 7'), 5000)
+    .then(() => check('status shows 7 / 7 nodes', true), (e) => check('status shows 7 / 7 nodes', false, e.message));
+  check('7 nodes in the list', (await page.locator('[data-testid=node-item]').count()) === 7);
+
+  // The page's quaternions match the hub's stream at the same tick.
+  let worst = 0, compared = 0;
+  for (let k = 0; k < 10; k++) {
+    const { tick, quats } = await page.evaluate(() => ({ tick: window.mimu.lastFrame.tick, quats: window.mimu.nodeQuats() }));
+    const ref = await until(`tick ${tick} in the hub's stream`, async () => stream.frames.get(tick), 3000).catch(() => null);
+    if (ref && quats.length === 7) {
+      compared++;
+      for (let i = 0; i < 7; i++) worst = Math.max(worst, angleDeg(quats[i], ref.nodes[i]));
+    }
+    await sleep(150);
+  }
+  check('orientations match the hub\'s stream (10 samples, 7 nodes)', compared >= 8 && worst < 0.5,
+    `${compared} compared, worst ${worst.toFixed(4)}°`);
+  // And against the hub's newest frame: within a few ticks, a few degrees.
+  {
+    const quats = await page.evaluate(() => window.mimu.nodeQuats());
+    const latest = [...stream.frames.values()].at(-1);
+    const d = Math.max(...quats.map((q, i) => angleDeg(q, latest.nodes[i])));
+    check('orientations close to the hub\'s newest frame', d < 10, `${d.toFixed(2)}°`);
+  }
+
+  await sleep(1200); // the plots fill, the status refreshes
+  const colours = await canvasColours(page);
+  check('3D canvas is not blank', colours > 50, `${colours} distinct colours`);
+  check('plots drawn', (await page.locator('[data-testid=plot] canvas').count()) >= 1);
+  await screenshot(page, 'web-running.png');
+
+  // Stop from the page.
+  await page.click('[data-testid=btn-stop]');
+  const stopped = await until('the hub to stop', async () => {
+    const s = await getJson(port, '/api/status');
+    return !s.running && s;
+  }, 5000).catch(() => null);
+  check('Stop from the page stops the hub', !!stopped);
+  if (stopped) {
+    await sleep(700);
+    const s2 = await getJson(port, '/api/status');
+    check('ticks stop advancing', s2.ticks === stopped.ticks, `${stopped.ticks} -> ${s2.ticks}`);
+    await until('the page to show stopped', () => page.evaluate(() => document.querySelector('[data-testid=status-running]').textContent === 'stopped'), 3000)
+      .then(() => check('page shows stopped', true), (e) => check('page shows stopped', false, e.message));
+    await screenshot(page, 'web-stopped.png');
+  }
+
+  // Start from the page.
+  const tickBefore = await page.evaluate(() => window.mimu.lastFrame.tick);
+  await page.click('[data-testid=btn-start]');
+  const running = await until('the hub to run', async () => (await getJson(port, '/api/status')).running, 5000).catch(() => false);
+  check('Start from the page starts the hub', running);
+  const t1 = (await getJson(port, '/api/status')).ticks;
+  await sleep(500);
+  const t2 = (await getJson(port, '/api/status')).ticks;
+  check('ticks advance again', t2 > t1, `${t1} -> ${t2}`);
+  await until('new frames on the page', () => page.evaluate((t) => window.mimu.lastFrame.tick > t, tickBefore), 5000)
+    .then(() => check('the page receives frames again', true), (e) => check('the page receives frames again', false, e.message));
+
+  // Record from the page.
+  await page.fill('[data-testid=rec-file]', 'e2e.csv');
+  await page.click('[data-testid=btn-record]');
+  const rec = await until('recording', async () => (await getJson(port, '/api/status')).recording?.active, 5000).catch(() => false);
+  check('Record from the page starts a recording', rec);
+  await sleep(500);
+  await page.click('[data-testid=btn-record]');
+  const recOff = await until('recording to stop', async () => !(await getJson(port, '/api/status')).recording?.active, 5000).catch(() => false);
+  check('a second click stops it', recOff);
+  const f = join(work, 'e2e.csv');
+  check('the recording is on disk', existsSync(f) && statSync(f).size > 1000, existsSync(f) ? `${statSync(f).size} bytes` : 'missing');
+
+  // Without the token: refused, and the page says so.
+  await page.fill('[data-testid=token]', 'wrong');
+  await page.click('[data-testid=btn-stop]');
+  await until('an error', () => page.evaluate(() => /stop: /.test(document.querySelector('[data-testid=msg]').textContent) && !/ok$/.test(document.querySelector('[data-testid=msg]').textContent)), 3000)
+    .then(() => check('a wrong token is refused and shown', true), (e) => check('a wrong token is refused and shown', false, e.message));
+  check('the hub still runs', (await getJson(port, '/api/status')).running);
+
+  check('no errors in the page', errors.length === 0, errors.slice(0, 3).join(' | '));
+  stream.close();
+} catch (e) {
+  check('e2e', false, e.stack || e.message);
+  console.log(hubOut.slice(-2000));
+}
+clearTimeout(watchdog);
+await cleanup();
+console.log(`${passed} passed, ${failed} failed`);
+process.exit(failed ? 1 : 0);
