@@ -84,5 +84,8 @@ if(MIMU_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
+# The hub's live web page and its headless-Chromium test (web/, docs/web.md).
+add_subdirectory(web)
+
 # The hub protocol's libFuzzer target (clang++-14), and its bounded CTest run.
 add_subdirectory(fuzz)

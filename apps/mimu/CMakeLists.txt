@@ -12,3 +12,6 @@ target_compile_definitions(mimu_cli PRIVATE MIMU_BODY_MODEL_DIR="${PROJECT_SOURC
 # The hub loads plugins only from configured folders; by default the one the
 # build puts its own plugins in (plugins/CMakeLists.txt).
 target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_PLUGIN_DIR="${CMAKE_BINARY_DIR}/plugins")
+# The live web page the build bundles (web/CMakeLists.txt), served by
+# `mimu hub` when no --web-dir is given and the folder holds an index.html.
+target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_WEB_DIR="${CMAKE_BINARY_DIR}/web")

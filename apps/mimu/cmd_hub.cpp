@@ -146,6 +146,9 @@ int run_hub(const HubArgs& a) {
   o.server.port = static_cast<std::uint16_t>(a.port);
   o.server.client_queue_frames = a.queue;
   o.server.web_dir = a.web_dir;
+  // Without --web-dir: the page the build bundled (web/, docs/web.md), if any.
+  if (a.web_dir.empty() && std::filesystem::is_regular_file(MIMU_DEFAULT_WEB_DIR "/index.html"))
+    o.server.web_dir = MIMU_DEFAULT_WEB_DIR;
   if (!a.token_file.empty()) o.token = hub::read_token_file(a.token_file);
   o.record_dir = a.record_dir;
   o.record_file = a.record;
@@ -278,7 +281,8 @@ void add_hub_command(CLI::App& app) {
   cmd->add_flag("--sync-serve", a->sync_serve, "Be a clock master for other hubs");
   cmd->add_option("--record-dir", a->record_dir, "Folder for recordings clients start")
       ->capture_default_str();
-  cmd->add_option("--web-dir", a->web_dir, "Serve static files from this folder under /");
+  cmd->add_option("--web-dir", a->web_dir,
+                  "Serve static files from this folder under / (default: the build's web page)");
   cmd->add_option("--duration", a->duration, "Stop after S seconds (0: until SIGINT/SIGTERM)");
   cmd->add_option("--speed", a->speed, "Replay speed (1 real time, 0 as fast as possible)")
       ->capture_default_str();

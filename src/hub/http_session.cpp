@@ -210,7 +210,8 @@ class HttpSession : public FrameConsumer,
     send(http::status::ok, ss.str(), mime_type(file), false);
   }
 
-  // GET /api/stream[?hz=N]: text/event-stream of {"tick","time_ns","nodes":[[w,x,y,z],...]}.
+  // GET /api/stream[?hz=N]: text/event-stream of {"tick","time_ns","nodes":[[w,x,y,z],...],
+  // "imu":[[gx,gy,gz,ax,ay,az,mx,my,mz],...],"flags":[bits,...]}.
   void start_stream(const std::string& target) {
     double hz = 25;
     if (const auto q = target.find("hz="); q != std::string::npos) {
@@ -240,11 +241,23 @@ class HttpSession : public FrameConsumer,
       frames.swap(sse_frames_);
     }
     for (const auto& f : frames) {
-      json nodes = json::array();
-      for (const auto& n : f->nodes) nodes.push_back({n.quat[0], n.quat[1], n.quat[2], n.quat[3]});
-      sse_out_ +=
-          "data: " + json{{"tick", f->tick}, {"time_ns", f->time_ns}, {"nodes", nodes}}.dump() +
-          "\n\n";
+      // nodes: [w,x,y,z] sensor to ENU; imu: calibrated gyro (rad/s), accel
+      // (m/s^2), mag (uT); flags: the filter's fusion::SampleFlag bits.
+      json nodes = json::array(), imu = json::array(), flags = json::array();
+      for (const auto& n : f->nodes) {
+        nodes.push_back({n.quat[0], n.quat[1], n.quat[2], n.quat[3]});
+        imu.push_back({n.gyr[0], n.gyr[1], n.gyr[2], n.acc[0], n.acc[1], n.acc[2], n.mag[0],
+                       n.mag[1], n.mag[2]});
+        flags.push_back(n.filter_flags);
+      }
+      sse_out_ += "data: " +
+                  json{{"tick", f->tick},
+                       {"time_ns", f->time_ns},
+                       {"nodes", nodes},
+                       {"imu", imu},
+                       {"flags", flags}}
+                      .dump() +
+                  "\n\n";
     }
     if (sse_out_.empty()) return;
     sse_wbuf_.swap(sse_out_);

@@ -198,7 +198,7 @@ function makePlot(title, series, data, opts = {}) {
       { stroke: '#8a96a6', grid: { stroke: '#262e3a' }, size: 50, ...(opts.yaxis || {}) },
     ],
     series: [{ label: 't' }, ...series],
-    legend: { live: false },
+    legend: { live: false, show: opts.legend !== false },
   }, data, div);
   plots.push({ u, data, div });
 }
@@ -217,9 +217,10 @@ function buildPlots() {
     // One row per flag: flag k plotted at k + 0.8 while set, at k while clear.
     const series = FLAG_NAMES.map((label, k) => ({ label, stroke: COLORS[k % COLORS.length], width: 1.5 }));
     makePlot('filter flags', series, () => [hist.t, ...hist.flags], {
-      height: 230,
+      height: 300,
+      legend: false,
       scales: { y: { range: [-0.2, FLAG_NAMES.length] } },
-      yaxis: { splits: () => FLAG_NAMES.map((_, k) => k), values: (_, v) => v.map((k) => FLAG_NAMES[k] ?? ''), size: 100 },
+      yaxis: { splits: () => FLAG_NAMES.map((_, k) => k), values: (_, v) => v.map((k) => FLAG_NAMES[k] ?? ''), size: 115 },
     });
   }
 }

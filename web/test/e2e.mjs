@@ -5,12 +5,13 @@
 // stream, that Stop/Start/Record from the page take effect, and that the
 // screenshots are not blank.
 // Usage: node web/test/e2e.mjs --mimu PATH/mimu --web-dir DIR [--out DIR] [--chromium PATH]
+//        [--node-modules DIR] (where playwright-core is; default web/node_modules)
 import { spawn } from 'node:child_process';
 import { mkdtempSync, mkdirSync, rmSync, existsSync, statSync, writeFileSync } from 'node:fs';
 import http from 'node:http';
 import { tmpdir } from 'node:os';
 import { join, resolve } from 'node:path';
-import { chromium } from 'playwright-core';
+import { createRequire } from 'node:module';
 
 const args = Object.fromEntries(
   process.argv.slice(2).reduce((acc, a, i, all) => (a.startsWith('--') ? [...acc, [a.slice(2), all[i + 1]]] : acc), []),
@@ -22,6 +23,8 @@ if (!args.mimu || !args['web-dir']) {
 const webDir = resolve(args['web-dir']);
 const outDir = resolve(args.out || join(webDir, '..', 'web-test'));
 const chromePath = args.chromium || '/usr/bin/chromium';
+const nm = args['node-modules'] ? resolve(args['node-modules']) : '';
+const { chromium } = createRequire(nm ? join(nm, 'x.js') : import.meta.url)('playwright-core');
 mkdirSync(outDir, { recursive: true });
 
 let passed = 0, failed = 0;
@@ -177,12 +180,11 @@ try {
   }
   check('orientations match the hub\'s stream (10 samples, 7 nodes)', compared >= 8 && worst < 0.5,
     `${compared} compared, worst ${worst.toFixed(4)}°`);
-  // And against the hub's newest frame: within a few ticks, a few degrees.
+  // And the page is current: its frame is within a quarter second of the hub's newest.
   {
-    const quats = await page.evaluate(() => window.mimu.nodeQuats());
-    const latest = [...stream.frames.values()].at(-1);
-    const d = Math.max(...quats.map((q, i) => angleDeg(q, latest.nodes[i])));
-    check('orientations close to the hub\'s newest frame', d < 10, `${d.toFixed(2)}°`);
+    const tick = await page.evaluate(() => window.mimu.lastFrame.tick);
+    const newest = Math.max(...stream.frames.keys());
+    check('the page keeps up with the hub', newest - tick <= 250, `page tick ${tick}, hub's newest ${newest}`);
   }
 
   await sleep(1200); // the plots fill, the status refreshes
