@@ -85,7 +85,8 @@ if(MIMU_BUILD_TESTS)
 endif()
 
 # The hub's live web page and its headless-Chromium test (web/, docs/web.md).
-add_subdirectory(web)
+# (Its CMake files go to web-cmake/: web/ is the bundle mimu hub serves.)
+add_subdirectory(web ${CMAKE_BINARY_DIR}/web-cmake)
 
 # The hub protocol's libFuzzer target (clang++-14), and its bounded CTest run.
 add_subdirectory(fuzz)

@@ -13,4 +13,11 @@ apt-get install -y -qq --no-install-recommends \
   python3 python3-dev python3-numpy python3-pytest python3-matplotlib pybind11-dev \
   libboost-dev clang-14 libclang-rt-14-dev \
   >/dev/null
+# The hub's web page (web/, docs/web.md): node and npm bundle it, Debian's
+# chromium runs its end-to-end test. A node that already brings its own npm
+# (e.g. a nodesource nodejs, which conflicts with Debian's npm) is kept.
+web_pkgs="chromium"
+command -v npm >/dev/null 2>&1 || web_pkgs="nodejs npm $web_pkgs"
+# shellcheck disable=SC2086
+apt-get install -y -qq --no-install-recommends $web_pkgs >/dev/null
 echo "mimu: build dependencies installed"
