@@ -465,6 +465,8 @@ TEST(HubServer, TheWebApiSharesThePort) {
   r = http_exchange(h.port(), "GET /api/stream?hz=50 HTTP/1.1\r\nHost: x\r\n\r\n", 500);
   EXPECT_NE(r.find("text/event-stream"), std::string::npos);
   EXPECT_NE(r.find("data: {"), std::string::npos);
+  EXPECT_NE(r.find("\"imu\":[["), std::string::npos);  // calibrated gyro/accel/mag per node
+  EXPECT_NE(r.find("\"flags\":["), std::string::npos);
   r = http_exchange(h.port(), "GET /nothing HTTP/1.1\r\nHost: x\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 404", 0), 0u);
   r = http_exchange(h.port(), "GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 999999999\r\n\r\n");

@@ -214,12 +214,12 @@ function buildPlots() {
     makePlot('magnetometer (µT)', s(['x', 'y', 'z']), () => [hist.t, ...hist.mag]);
   }
   if (hasFlags) {
-    // One row per flag: flag k plotted at k + 0.8 while set, at k while clear.
-    const series = FLAG_NAMES.map((label, k) => ({ label, stroke: COLORS[k % COLORS.length], width: 1.5 }));
+    // One row per flag: a bar at row k while flag k is set, nothing while clear.
+    const series = FLAG_NAMES.map((label, k) => ({ label, stroke: COLORS[k % COLORS.length], width: 7, points: { show: false } }));
     makePlot('filter flags', series, () => [hist.t, ...hist.flags], {
       height: 300,
       legend: false,
-      scales: { y: { range: [-0.2, FLAG_NAMES.length] } },
+      scales: { y: { range: [-0.6, FLAG_NAMES.length - 0.4] } },
       yaxis: { splits: () => FLAG_NAMES.map((_, k) => k), values: (_, v) => v.map((k) => FLAG_NAMES[k] ?? ''), size: 115 },
     });
   }
@@ -276,7 +276,7 @@ function onFrame(f) {
   }
   if (flags) {
     const b = f.flags[selected] || 0;
-    FLAG_NAMES.forEach((_, k) => hist.flags[k].push(k + ((b >> k) & 1) * 0.8));
+    FLAG_NAMES.forEach((_, k) => hist.flags[k].push((b >> k) & 1 ? k : null));
   }
   while (hist.t.length && hist.t[0] < t - WINDOW_S) {
     hist.t.shift();
