@@ -84,5 +84,9 @@ if(MIMU_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
+# The hub's live web page and its headless-Chromium test (web/, docs/web.md).
+# (Its CMake files go to web-cmake/: web/ is the bundle mimu hub serves.)
+add_subdirectory(web ${CMAKE_BINARY_DIR}/web-cmake)
+
 # The hub protocol's libFuzzer target (clang++-14), and its bounded CTest run.
 add_subdirectory(fuzz)
