@@ -1,5 +1,8 @@
 cmake_minimum_required(VERSION 3.22)
-project(mimu VERSION 0.1.0 LANGUAGES CXX C)
+# The one version number: --version, the Python module and the CMake package
+# take it from here, and CTest `version` checks that CHANGELOG.md's newest
+# entry names it.
+project(mimu VERSION 0.4.0 LANGUAGES CXX C)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -14,6 +17,8 @@ endif()
 option(MIMU_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MIMU_BUILD_BENCH "Build the Google Benchmark suite (mimu bench)" ON)
 option(MIMU_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MIMU_TSAN "Build with ThreadSanitizer (the hub's and net's threads; not with MIMU_SANITIZE)" OFF)
+option(MIMU_WERROR "Treat compiler warnings as errors" OFF)
 
 # Where the BROAD trials live (never copied into the repository).
 set(MIMU_BROAD_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/broad"
@@ -29,10 +34,26 @@ find_package(Threads REQUIRED)
 add_library(mimu_warnings INTERFACE)
 target_compile_options(mimu_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                                                -Wnon-virtual-dtor -Wold-style-cast)
+if(MIMU_WERROR)
+  # Two GCC 12 diagnostics stay warnings: -Wrestrict and -Wmaybe-uninitialized
+  # fire inside libstdc++'s std::string operator+ and Boost.Beast's parser at
+  # -O2 (GCC bugs 105329 and 105562), not in code of ours.
+  target_compile_options(mimu_warnings INTERFACE -Werror -Wno-error=restrict
+                                                 -Wno-error=maybe-uninitialized)
+endif()
+if(MIMU_SANITIZE AND MIMU_TSAN)
+  message(FATAL_ERROR "MIMU_SANITIZE (ASan/UBSan) and MIMU_TSAN cannot be combined")
+endif()
+# Sanitizer builds: line tables only (-g1: file and line in every report, a
+# fraction of full debug info's compile time and size).
 if(MIMU_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
-                      -fno-sanitize-recover=undefined)
+                      -fno-sanitize-recover=undefined -g1)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(MIMU_TSAN)
+  add_compile_options(-fsanitize=thread -g1)
+  add_link_options(-fsanitize=thread)
 endif()
 
 add_subdirectory(src)
@@ -90,3 +111,10 @@ add_subdirectory(web ${CMAKE_BINARY_DIR}/web-cmake)
 
 # The hub protocol's libFuzzer target (clang++-14), and its bounded CTest run.
 add_subdirectory(fuzz)
+
+# What README's main job needs and nothing else (no tests, benchmarks'
+# runners or firmware): the CLI, the hub's plugins and, when bundled, its page.
+add_custom_target(main_job DEPENDS mimu_cli mimu_plugins)
+if(TARGET mimu_web)
+  add_dependencies(main_job mimu_web)
+endif()

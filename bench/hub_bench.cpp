@@ -8,21 +8,15 @@
 #include <thread>
 
 #include "mimu/hub/hub.hpp"
-#include "mimu/hub/hub_client.hpp"
+#include "mimu/math/units.hpp"
+#include "mimu/hub/server/hub_client.hpp"
 
 namespace mimu::bench {
 
 namespace {
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
-  return v[k];
-}
-
 double median(std::vector<double> v) {
-  return percentile(std::move(v), 0.5);
+  return math::percentile(std::move(v), 0.5);
 }
 
 hub::HubOptions bench_hub(int nodes, double rate, const std::string& filter, int rt) {
@@ -96,8 +90,8 @@ HubLatencyRun hub_latency_run(const HubLatencyOptions& o) {
     r.dropped += t.dropped;
     r.gaps += t.gaps;
   }
-  r.p50_us = percentile(all, 0.5);
-  r.p99_us = percentile(all, 0.99);
+  r.p50_us = math::percentile(all, 0.5);
+  r.p99_us = math::percentile(all, 0.99);
   r.max_us = all.empty() ? 0 : *std::max_element(all.begin(), all.end());
   return r;
 }

@@ -1,17 +1,19 @@
-# Installs the library, its public headers and the mimu CLI, and exports
-# mimu::mimu as a CMake package (mimuConfig.cmake, mimuConfigVersion.cmake,
+# Installs the layer libraries, their public headers and the mimu CLI, and
+# exports mimu::mimu (every layer) and mimu::<layer> (e.g. mimu::fusion) as a
+# CMake package (mimuConfig.cmake, mimuConfigVersion.cmake,
 # mimuTargets.cmake under lib/cmake/mimu), included from the top-level
 # CMakeLists.txt.
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
-install(TARGETS mimu EXPORT mimuTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+install(TARGETS mimu ${MIMU_LAYER_TARGETS} EXPORT mimuTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         COMPONENT devel INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/include/mimu DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
         COMPONENT devel FILES_MATCHING PATTERN "*.hpp" PATTERN "*.h")
 set(MIMU_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/mimu)
 install(EXPORT mimuTargets NAMESPACE mimu:: DESTINATION ${MIMU_CMAKE_DIR} COMPONENT devel)
 set(MIMU_HDF5_LIBRARIES "${HDF5_C_LIBRARIES}")
+set(MIMU_HDF5_INCLUDE_DIRS "${HDF5_INCLUDE_DIRS}")
 configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/mimuConfig.cmake.in
                               ${PROJECT_BINARY_DIR}/mimuConfig.cmake
                               INSTALL_DESTINATION ${MIMU_CMAKE_DIR})

@@ -21,10 +21,10 @@ add_custom_command(
   OUTPUT ${MIMU_FUZZER}
   COMMAND ${MIMU_CLANGXX} -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined
           -fno-sanitize-recover=undefined ${_incs}
-          ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/protocol.cpp
+          ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/server/protocol.cpp
           -o ${MIMU_FUZZER}
-  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/protocol.cpp
-          ${PROJECT_SOURCE_DIR}/include/mimu/hub/protocol.hpp
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/server/protocol.cpp
+          ${PROJECT_SOURCE_DIR}/include/mimu/hub/server/protocol.hpp
   COMMENT "Building the protocol fuzzer with clang++-14 (libFuzzer, ASan, UBSan)"
   VERBATIM)
 add_custom_target(mimu_protocol_fuzzer ALL DEPENDS ${MIMU_FUZZER})

@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string_view>
 
-#include "mimu/hub/protocol.hpp"
+#include "mimu/hub/server/protocol.hpp"
 
 using namespace mimu::hub::proto;
 

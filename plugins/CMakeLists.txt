@@ -1,5 +1,5 @@
 # Hub plugins (docs/plugins.md): each a MODULE library built from plain C++
-# that includes only include/mimu/hub/plugin_abi.h from the hub. All land in
+# that includes only include/mimu/hub/plugins/plugin_abi.h from the hub. All land in
 # one folder, ${CMAKE_BINARY_DIR}/plugins, which the hub is pointed at.
 set(MIMU_PLUGIN_DIR "${CMAKE_BINARY_DIR}/plugins" CACHE INTERNAL "Where the built plugins land")
 

@@ -1,23 +1,46 @@
 #!/usr/bin/env bash
-# Builds mimu with AddressSanitizer and UndefinedBehaviorSanitizer and runs
-# every test (README "Set-up": the test command). MIMU_FIRMWARE=ON makes the
-# node firmware test (QEMU) required: a missing cross toolchain fails the
-# configure step instead of skipping the test.
+# Every check and test of mimu (README "Set-up": the test command; .ci/run
+# calls it). In order, each stage failing stops the run:
 #
-# The Python module is tested in a second, uninstrumented Release build
-# (build-py: library, CLI and module only, no GoogleTest or benchmarks): an
-# ASan-built extension cannot be loaded into Debian's uninstrumented python3
-# without LD_PRELOADing the sanitizer runtime, which then also reports
-# CPython's own allocations. The C++ code the module calls is the code the
-# sanitized suite above runs.
+# 1. Static checks (seconds): clang-format (scripts/check_format.sh) and
+#    clang-tidy (.clang-tidy, warnings as errors) on the header-only filter
+#    layer through the translation units that instantiate every filter.
+# 2. The AddressSanitizer + UndefinedBehaviorSanitizer build with -Werror:
+#    library, CLI, GoogleTest suites, firmware under QEMU (MIMU_FIRMWARE=ON
+#    makes a missing cross toolchain a configure error, not a skipped test),
+#    libFuzzer runs, the Python module and its pytest suite (in the same
+#    instrumented build: python/CMakeLists.txt preloads the ASan runtime),
+#    the web page in headless Chromium; all under CTest.
+# 3. A ThreadSanitizer build of the threaded layers' tests (hub, net) only.
+#
+# MIMU_TEST_JOBS sets the parallelism (default 2, the machine's cores).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_SANITIZE=ON -DMIMU_FIRMWARE=ON \
-  -DMIMU_PYTHON=OFF
-cmake --build build-test -j2
-ctest --test-dir build-test --output-on-failure -j2
+jobs=${MIMU_TEST_JOBS:-2}
+start=$(date +%s)
+stage() { echo "== $1 ($(($(date +%s) - start)) s)"; }
 
-cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=Release -DMIMU_PYTHON=ON \
-  -DPython3_EXECUTABLE=/usr/bin/python3 -DMIMU_BUILD_TESTS=OFF -DMIMU_BUILD_BENCH=OFF -DMIMU_FIRMWARE=OFF
-cmake --build build-py -j2 --target mimu_python mimu_cli
-ctest --test-dir build-py --output-on-failure
+stage "clang-format"
+bash scripts/check_format.sh
+
+stage "ASan/UBSan build"
+cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_SANITIZE=ON \
+  -DMIMU_WERROR=ON -DMIMU_FIRMWARE=ON -DMIMU_PYTHON=ON -DPython3_EXECUTABLE=/usr/bin/python3
+stage "clang-tidy"
+tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
+"$tidy" -p build-test --quiet --warnings-as-errors='*' \
+  src/fusion/registry.cpp src/sensor/calibration.cpp src/sensor/calibration_image.cpp
+cmake --build build-test -j"$jobs"
+stage "CTest (ASan/UBSan)"
+ctest --test-dir build-test --output-on-failure -j"$jobs"
+
+stage "ThreadSanitizer build (hub, net)"
+cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_TSAN=ON \
+  -DMIMU_FIRMWARE=OFF -DMIMU_PYTHON=OFF -DMIMU_WEB=OFF -DMIMU_BUILD_BENCH=OFF
+tsan_tests=$(cd tests && ls hub_*_test.cpp net_*_test.cpp clock_model_test.cpp | sed 's/\.cpp$//')
+# shellcheck disable=SC2086
+cmake --build build-tsan -j"$jobs" --target mimu_cli $tsan_tests
+stage "CTest (TSan: hub, net)"
+TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
+  ctest --test-dir build-tsan --output-on-failure -j"$jobs" -L tsan
+stage "done"

@@ -14,7 +14,13 @@ foreach(src ${MIMU_TEST_SOURCES})
     MIMU_BROAD_DIR="${MIMU_BROAD_DIR}"
     MIMU_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MIMU_CLI_PATH="$<TARGET_FILE:mimu_cli>")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  # Label "tsan": the threaded layers' suites, which scripts/test.sh also
+  # runs under ThreadSanitizer.
+  set(labels ${name})
+  if(name MATCHES "^(hub_|net_|clock_model_)")
+    list(APPEND labels tsan)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS "${labels}")
 endforeach()
 
 # The firmware test runs the cross-built node under QEMU and the same filters
@@ -64,3 +70,26 @@ target_link_libraries(hub_record_child PRIVATE mimu mimu_warnings)
 add_dependencies(hub_recorder_test hub_record_child mimu_cli)
 target_compile_definitions(hub_recorder_test PRIVATE
   MIMU_RECORD_CHILD="$<TARGET_FILE:hub_record_child>")
+
+# The layering check: no layer includes a higher one (scripts/check_layers.py
+# reads the layer table src/CMakeLists.txt writes).
+find_package(Python3 COMPONENTS Interpreter QUIET)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME layering COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py
+                                 ${CMAKE_BINARY_DIR}/layers.txt ${PROJECT_SOURCE_DIR})
+  add_test(NAME architecture_doc
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py --doc
+                   ${CMAKE_BINARY_DIR}/layers.txt ${PROJECT_SOURCE_DIR}/docs/architecture.md)
+endif()
+# One version number: CHANGELOG.md's newest entry and `mimu --version` name
+# the project's version.
+add_test(NAME version
+         COMMAND ${CMAKE_COMMAND} -DCHANGELOG=${PROJECT_SOURCE_DIR}/CHANGELOG.md
+                 -DVERSION=${PROJECT_VERSION} -DCLI=$<TARGET_FILE:mimu_cli>
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/check_version.cmake)
+# Every command and option README.md and docs/*.md name exists in the CLI's
+# --help (scripts/check_docs.py).
+if(Python3_Interpreter_FOUND)
+  add_test(NAME docs_options COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_docs.py
+                                     $<TARGET_FILE:mimu_cli> ${PROJECT_SOURCE_DIR})
+endif()

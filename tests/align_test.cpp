@@ -10,6 +10,7 @@
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/math/quaternion.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/random.hpp"
 #include "mimu/sim/scenario.hpp"
 
@@ -35,7 +36,7 @@ TEST(Align, RecoversSimulatedOffsetAndRotations) {
     c.handheld.sudden_fraction = 0.3;
     const auto sc = mimu::sim::build_scenario(c);
     const auto out = mimu::sim::simulate_node(sc, 0, mimu::sim::sim_options(c));
-    const auto rec = mimu::io::to_recording(out);
+    const auto rec = mimu::sim::to_recording(out);
     mimu::sim::OpticalParams op;
     op.rate_hz = seed == 1 ? 120.0 : 240.0;
     op.clock_offset_s = seed == 1 ? 0.4321 : -1.2345;
@@ -152,7 +153,7 @@ TEST(Align, NoMotionIsAClearError) {
   const auto sc = mimu::sim::build_scenario(c);
   const auto out = mimu::sim::simulate_node(sc, 0, mimu::sim::sim_options(c));
   const auto track = mimu::sim::simulate_optical(sc.nodes[0], c.duration_s, {}, 1);
-  EXPECT_THROW(mimu::exp::estimate_alignment(mimu::io::to_recording(out), track),
+  EXPECT_THROW(mimu::exp::estimate_alignment(mimu::sim::to_recording(out), track),
                std::invalid_argument);
 }
 

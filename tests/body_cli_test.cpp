@@ -3,7 +3,6 @@
 // back, the CSV and the BVH.
 #include <gtest/gtest.h>
 
-
 #include <unistd.h>
 #include <algorithm>
 #include <cmath>

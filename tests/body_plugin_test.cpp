@@ -7,7 +7,7 @@
 #include <string>
 
 #include "mimu/body/sim_eval.hpp"
-#include "mimu/hub/plugin_abi.h"
+#include "mimu/hub/plugins/plugin_abi.h"
 
 namespace {
 

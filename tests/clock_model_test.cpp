@@ -1,7 +1,7 @@
-// ClockModel (include/mimu/hub/clock_model.hpp): a remote clock with an
+// ClockModel (include/mimu/hub/acquisition/clock_model.hpp): a remote clock with an
 // offset of seconds and a drift of +-100 ppm, observed through one-sided
 // exponential delays, must map onto the local clock to well under 1 ms.
-#include "mimu/hub/clock_model.hpp"
+#include "mimu/hub/acquisition/clock_model.hpp"
 
 #include <gtest/gtest.h>
 

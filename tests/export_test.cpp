@@ -15,6 +15,7 @@
 
 #include "mimu/eval/offline.hpp"
 #include "mimu/io/opensense.hpp"
+#include "mimu/sensor/calibration.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording.hpp"
 #include "mimu/plot/plot.hpp"
@@ -71,6 +72,18 @@ const std::string kHeader =
     "DataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.5\nendheader\n";
 
 }  // namespace
+
+TEST(OpenSense, TimeColumnHasNoFloatNoise) {
+  // A time that is a sum of steps is not exact in binary; the file shows it
+  // to the recording's nanoseconds, not as 0.045499999999999985.
+  OrientationTable t = two_imus();
+  t.time_s.back() = 0.3 + 0.0455 - 0.3;
+  ASSERT_NE(fmt::format("{}", t.time_s.back()), "0.0455");  // the noise is there to hide
+  const fs::path out = temp_dir() / "noise.sto";
+  mimu::io::write_opensense_sto(out, t);
+  const std::string text = slurp(out);
+  EXPECT_NE(text.find("\n0.0455\t"), std::string::npos) << text;
+}
 
 TEST(OpenSense, WritesTheHandCheckedFileByteForByte) {
   const fs::path out = temp_dir() / "two.sto";
@@ -246,6 +259,24 @@ TEST(ExportCommand, SimulatedChainBecomesOneTable) {
   EXPECT_NEAR(t.rate_hz, pelvis.sampling_rate_hz, 5e-7);
   for (const auto& column : t.quats)
     for (const auto& q : column) ASSERT_NEAR(q.norm(), 1.0, 1e-12);
+  // A node calibration is one node's: one file for four inputs is refused,
+  // one file per input is taken.
+  const fs::path cal = dir / "identity.json";
+  mimu::sensor::write_calibration_json(cal.string(), mimu::sensor::NodeCalibration{});
+  EXPECT_NE(std::system((cmd.substr(0, cmd.size() - 12) + " --calibration " + cal.string() +
+                         " 2>/dev/null")
+                            .c_str()),
+            0);
+  const std::string four = cal.string() + "," + cal.string() + "," + cal.string() + "," +
+                           cal.string();
+  EXPECT_EQ(std::system((cmd.substr(0, cmd.size() - 12) + " --calibrations " + four +
+                         " 2>/dev/null")
+                            .c_str()),
+            0);
+  EXPECT_NE(std::system((cmd.substr(0, cmd.size() - 12) + " --calibrations " + cal.string() +
+                         " 2>/dev/null")
+                            .c_str()),
+            0);
   // Recordings on different clocks cannot share a table.
   const std::string broad = std::string(MIMU_BROAD_DIR) + "/01_undisturbed_slow_rotation_A.hdf5";
   EXPECT_NE(std::system((cli + " export " + (dir / "walk_pelvis.hdf5").string() + " " + broad +

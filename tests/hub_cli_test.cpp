@@ -19,7 +19,7 @@
 #include <sstream>
 #include <thread>
 
-#include "mimu/hub/hub_client.hpp"
+#include "mimu/hub/server/hub_client.hpp"
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;

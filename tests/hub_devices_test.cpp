@@ -1,4 +1,4 @@
-// Sensor drivers (include/mimu/hub/invensense_imu.hpp, magnetometers.hpp)
+// Sensor drivers (include/mimu/hub/devices/invensense_imu.hpp, magnetometers.hpp)
 // against the simulated datasheet register maps (simulated_registers.hpp),
 // the Linux bus back ends' errors without hardware, and the hardware chain
 // source fed by the simulator.
@@ -8,13 +8,13 @@
 #include <numbers>
 #include <string>
 
-#include "mimu/hub/hardware_source.hpp"
-#include "mimu/hub/invensense_imu.hpp"
-#include "mimu/hub/linux_i2c_bus.hpp"
-#include "mimu/hub/linux_spi_bus.hpp"
-#include "mimu/hub/magnetometers.hpp"
-#include "mimu/hub/sensor_registers.hpp"
-#include "mimu/hub/simulated_registers.hpp"
+#include "mimu/hub/acquisition/simulated_hardware_chain.hpp"
+#include "mimu/hub/devices/invensense_imu.hpp"
+#include "mimu/hub/devices/linux_i2c_bus.hpp"
+#include "mimu/hub/devices/linux_spi_bus.hpp"
+#include "mimu/hub/devices/magnetometers.hpp"
+#include "mimu/hub/devices/sensor_registers.hpp"
+#include "mimu/hub/devices/simulated_registers.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu::hub {

@@ -10,13 +10,14 @@
 #include <set>
 #include <thread>
 
-#include "mimu/hub/bounded_queue.hpp"
-#include "mimu/hub/csv_frame_sink.hpp"
-#include "mimu/hub/pipeline.hpp"
-#include "mimu/hub/queued_sink.hpp"
-#include "mimu/hub/replay_source.hpp"
-#include "mimu/hub/sim_chain_source.hpp"
+#include "mimu/hub/acquisition/bounded_queue.hpp"
+#include "mimu/hub/acquisition/pipeline.hpp"
+#include "mimu/hub/acquisition/queued_sink.hpp"
+#include "mimu/hub/acquisition/replay_source.hpp"
+#include "mimu/hub/acquisition/sim_chain_source.hpp"
+#include "mimu/hub/recording/csv_frame_sink.hpp"
 #include "mimu/io/recording_writer.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace fs = std::filesystem;
@@ -289,7 +290,7 @@ TEST(Replay, PlaysARecordingBackAndEnds) {
   const auto sc = mimu::sim::build_scenario(c);
   const auto out = mimu::sim::simulate_node(sc, 0, mimu::sim::sim_options(c));
   const fs::path file = dir / "pelvis.hdf5";
-  mimu::io::write_simulated_hdf5(file.string(), out);
+  mimu::sim::write_simulated_hdf5(file.string(), out);
 
   ReplaySource r({{file.string()}, false});
   EXPECT_EQ(r.nodes()[0].name, "pelvis");

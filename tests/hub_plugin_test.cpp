@@ -1,4 +1,4 @@
-// The plugin host (include/mimu/hub/plugin_host.hpp) with the real built
+// The plugin host (include/mimu/hub/plugins/plugin_host.hpp) with the real built
 // plugins (plugins/tremor, plugins/cadence) and test plugins that fail or
 // throw on purpose (tests/plugins/): loading by name only, refusals, unload
 // and reload, a failing plugin unloaded while the others go on, and what the
@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "mimu/hub/plugin_host.hpp"
+#include "mimu/hub/plugins/plugin_host.hpp"
 #include "mimu/sim/scenario.hpp"
 #include "mimu/sim/simulator.hpp"
 

@@ -6,8 +6,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "mimu/hub/protocol.hpp"
-#include "mimu/hub/token.hpp"
+#include "mimu/hub/server/protocol.hpp"
+#include "mimu/hub/server/token.hpp"
 
 using namespace mimu::hub;
 using namespace mimu::hub::proto;

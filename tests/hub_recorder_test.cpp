@@ -1,4 +1,4 @@
-// The hub recorder (include/mimu/hub/recorder.hpp): HDF5 in SWMR mode, read
+// The hub recorder (include/mimu/hub/recording/recorder.hpp): HDF5 in SWMR mode, read
 // back through the io readers that `mimu eval` and `mimu fuse` use, a live
 // reader during recording, and a child process killed with SIGKILL mid-run
 // whose file still opens with every frame up to the last second intact.
@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "helpers/hub_frames.hpp"
-#include "mimu/hub/recorder.hpp"
+#include "mimu/hub/recording/recorder.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording_writer.hpp"
 

@@ -17,7 +17,7 @@
 #include <thread>
 
 #include "mimu/hub/hub.hpp"
-#include "mimu/hub/hub_client.hpp"
+#include "mimu/hub/server/hub_client.hpp"
 
 namespace fs = std::filesystem;
 using namespace mimu::hub;

@@ -10,7 +10,7 @@
 #include <string_view>
 #include <vector>
 
-#include "mimu/hub/chain_budget.hpp"
+#include "mimu/hub/devices/chain_budget.hpp"
 #include "mimu/proto/daisy_chain.hpp"
 
 namespace mimu::proto {

@@ -16,6 +16,7 @@
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/sensor/calibration.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace fs = std::filesystem;
@@ -259,10 +260,10 @@ TEST(SimEnvironment, IndoorFieldVariesWithPosition) {
 TEST(SimFiles, SameSeedSameBytesDifferentSeedDifferent) {
   const fs::path d = temp_dir();
   sim::ScenarioConfig c = config("handheld", 3.0);
-  io::write_simulated_hdf5((d / "a.hdf5").string(), run(c));
-  io::write_simulated_hdf5((d / "b.hdf5").string(), run(c));
+  sim::write_simulated_hdf5((d / "a.hdf5").string(), run(c));
+  sim::write_simulated_hdf5((d / "b.hdf5").string(), run(c));
   c.seed = 2;
-  io::write_simulated_hdf5((d / "c.hdf5").string(), run(c));
+  sim::write_simulated_hdf5((d / "c.hdf5").string(), run(c));
   const std::string a = read_bytes(d / "a.hdf5");
   EXPECT_GT(a.size(), 100000u);
   EXPECT_EQ(a, read_bytes(d / "b.hdf5"));

@@ -6,7 +6,8 @@ if(MIMU_BUILD_BENCH)
   target_link_libraries(mimu_cli PRIVATE mimu_bench_lib)
   target_compile_definitions(mimu_cli PRIVATE MIMU_HAVE_BENCH=1)
 endif()
-target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_BROAD_DIR="${MIMU_BROAD_DIR}")
+target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_BROAD_DIR="${MIMU_BROAD_DIR}"
+                                           MIMU_VERSION="${PROJECT_VERSION}")
 install(TARGETS mimu_cli RUNTIME DESTINATION bin)
 target_compile_definitions(mimu_cli PRIVATE MIMU_BODY_MODEL_DIR="${PROJECT_SOURCE_DIR}/config/body")
 # The hub loads plugins only from configured folders; by default the one the

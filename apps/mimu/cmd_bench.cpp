@@ -9,8 +9,8 @@
 #ifdef MIMU_HAVE_BENCH
 #include <benchmark/benchmark.h>
 
-#include "../../bench/bench_registry.hpp"
-#include "../../bench/sim_bench_registry.hpp"
+#include "bench_registry.hpp"
+#include "sim_bench_registry.hpp"
 #endif
 
 namespace mimu::cli {

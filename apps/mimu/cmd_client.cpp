@@ -9,9 +9,9 @@
 #include <fstream>
 
 #include "commands.hpp"
-#include "mimu/hub/hub_client.hpp"
-#include "mimu/hub/pipeline.hpp"
-#include "mimu/hub/token.hpp"
+#include "mimu/hub/acquisition/pipeline.hpp"
+#include "mimu/hub/server/hub_client.hpp"
+#include "mimu/hub/server/token.hpp"
 
 namespace mimu::cli {
 

@@ -16,6 +16,7 @@
 #include "mimu/io/writers.hpp"
 #include "mimu/math/euler.hpp"
 #include "mimu/plot/plot.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu::cli {
@@ -91,7 +92,7 @@ void run_demo(const DemoArgs& a) {
              "incl", a.baseline, "heading", "incl");
   std::vector<eval::TrialResult> mine, base;
   for (const auto& out : nodes) {
-    const io::Recording rec = io::to_recording(out);
+    const io::Recording rec = sim::to_recording(out);
     eval::RunOptions opt;
     opt.filter = a.filter;
     opt.calibration = out.calibration;  // the node's own record (Eq. 4-6)
@@ -107,7 +108,7 @@ void run_demo(const DemoArgs& a) {
                eb.heading_rmse_deg, eb.inclination_rmse_deg);
     if (!a.output.empty()) {
       const std::string stem = (fs::path(a.output) / out.name).string();
-      io::write_simulated_hdf5(stem + ".hdf5", out);
+      sim::write_simulated_hdf5(stem + ".hdf5", out);
       eval::express_estimates(est, math::EarthFrame::kEnu);
       io::write_estimates(stem + "." + a.filter + ".csv", est);
       if (&out == &nodes.front() && plot::plotting_available())

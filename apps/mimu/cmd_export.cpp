@@ -10,6 +10,7 @@
 #include "mimu/io/opensense.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/writers.hpp"
+#include "mimu/sensor/calibration_image.hpp"
 
 namespace mimu::cli {
 
@@ -18,7 +19,7 @@ namespace {
 struct ExportArgs {
   FilterOptions filter;
   std::vector<std::string> inputs;
-  std::string to, output, names;
+  std::string to, output, names, calibrations;
 };
 
 std::vector<std::string> split_names(const std::string& s) {
@@ -84,10 +85,27 @@ void run_export(const ExportArgs& a) {
   if (ext != want_ext && !(a.to == "hdf5" && ext == ".h5"))
     throw std::runtime_error(
         fmt::format("-o {}: --to {} writes a {} file", a.output, a.to, want_ext));
-  const eval::RunOptions opt = a.filter.to_run_options();
+  eval::RunOptions opt = a.filter.to_run_options();
+  // A calibration belongs to one node: with several inputs, one each.
+  std::vector<std::string> cal_files;
+  if (!a.calibrations.empty()) {
+    if (!a.filter.calibration_file.empty())
+      throw std::runtime_error("give --calibration or --calibrations, not both");
+    cal_files = split_names(a.calibrations);
+    if (cal_files.size() != a.inputs.size())
+      throw std::runtime_error(fmt::format("--calibrations: {} files for {} inputs (one per input)",
+                                           cal_files.size(), a.inputs.size()));
+  } else if (opt.calibration && a.inputs.size() > 1) {
+    throw std::runtime_error(fmt::format(
+        "--calibration {} is one node's calibration and there are {} inputs; give one per input "
+        "with --calibrations A.json,B.json,...",
+        a.filter.calibration_file, a.inputs.size()));
+  }
   const auto recs = read_recordings(a.inputs, false);
   std::vector<io::Estimates> est;
-  for (const auto& r : recs) {
+  for (std::size_t i = 0; i < recs.size(); ++i) {
+    const auto& r = recs[i];
+    if (!cal_files.empty()) opt.calibration = sensor::read_calibration_file(cal_files[i]);
     est.push_back(eval::run_filter(r, opt));
     eval::express_estimates(est.back(), math::EarthFrame::kEnu);
   }
@@ -110,7 +128,10 @@ void run_export(const ExportArgs& a) {
 void add_export_command(CLI::App& app) {
   auto args = std::make_shared<ExportArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "export", "Fuse recordings, write orientations as OpenSense .sto, CSV or HDF5");
+      "export",
+      "Fuse recordings, write orientations as OpenSense .sto, CSV or HDF5. Orientations are in "
+      "ENU (z up); OpenSense's IMU placer takes them with sensor_to_opensim_rotations "
+      "-1.5707963 0 0 (a -90 deg turn about x puts ENU's up on OpenSim's y)");
   cmd->add_option("inputs", args->inputs,
                   "Recordings (.hdf5 BROAD layout or .csv), one per IMU (e.g. the files of a "
                   "simulated chain)")
@@ -124,6 +145,9 @@ void add_export_command(CLI::App& app) {
   cmd->add_option("--names", args->names,
                   "Comma-separated IMU names, one per input (OpenSense: model bodies, e.g. "
                   "pelvis,femur_r; the _imu suffix is added); default: the file names");
+  cmd->add_option("--calibrations", args->calibrations,
+                  "Comma-separated node calibrations (JSON or EEPROM image), one per input, in "
+                  "the inputs' order (--calibration takes one, for a single input)");
   args->filter.add_to(*cmd);
   cmd->callback([args] { run_export(*args); });
 }

@@ -11,16 +11,16 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "mimu/hub/acquisition/queued_sink.hpp"
 #include "mimu/hub/hub.hpp"
-#include "mimu/hub/hub_client.hpp"
 #include "mimu/hub/hub_glue.hpp"
-#include "mimu/hub/queued_sink.hpp"
-#include "mimu/hub/token.hpp"
+#include "mimu/hub/server/hub_client.hpp"
+#include "mimu/hub/server/token.hpp"
 #include "mimu/math/euler.hpp"
 #include "mimu/net/hub_publisher.hpp"
 
 #ifdef MIMU_HAVE_BENCH
-#include "../../bench/hub_bench.hpp"
+#include "hub_bench.hpp"
 #endif
 
 namespace mimu::cli {

@@ -15,6 +15,7 @@
 #include <numbers>
 
 #include "commands.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/calib/allan_report.hpp"
 #include "mimu/eval/benchmark.hpp"
 #include "mimu/eval/metrics.hpp"
@@ -25,8 +26,6 @@
 namespace mimu::cli {
 
 namespace {
-
-constexpr double kDeg = 180.0 / std::numbers::pi;
 constexpr std::size_t kMaxPoints = 4000;  // per series: enough for the eye, small SVGs
 const char* kColors[3] = {"#d62728", "#2ca02c", "#1f77b4"};
 
@@ -38,10 +37,6 @@ struct PlotArgs {
 /// Every k-th sample so that a series has at most kMaxPoints.
 std::size_t stride(std::size_t n) {
   return std::max<std::size_t>(1, (n + kMaxPoints - 1) / kMaxPoints);
-}
-
-double wrap_deg(double a) {
-  return std::remainder(a, 360.0);
 }
 
 /// A series of angles in degrees; a jump across +-180 deg becomes a gap
@@ -100,12 +95,12 @@ void plot_orientation(const PlotArgs& a) {
     const auto e = math::euler_zxy_from_quat<double>(f.est.quat[i]);
     const bool have_ref = f.rec.ref_quat[i].allFinite();
     const auto r = math::euler_zxy_from_quat<double>(have_ref ? f.rec.ref_quat[i] : f.est.quat[i]);
-    const double ev[3] = {e.yaw * kDeg, e.pitch * kDeg, e.roll * kDeg};
-    const double rv[3] = {r.yaw * kDeg, r.pitch * kDeg, r.roll * kDeg};
+    const double ev[3] = {e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad, e.roll * math::kDegPerRad};
+    const double rv[3] = {r.yaw * math::kDegPerRad, r.pitch * math::kDegPerRad, r.roll * math::kDegPerRad};
     for (int c = 0; c < 3; ++c) {
       est[c].push_back(ev[c]);
       ref[c].push_back(have_ref ? rv[c] : std::nan(""));
-      err[c].push_back(have_ref ? wrap_deg(ev[c] - rv[c]) : std::nan(""));
+      err[c].push_back(have_ref ? math::wrap_angle_deg(ev[c] - rv[c]) : std::nan(""));
     }
   }
   plot::Figure fig;
@@ -226,7 +221,7 @@ void plot_allan(const PlotArgs& a) {
       fmt::format("{}: Allan deviation, {} samples at {:g} Hz", r.name, r.samples, r.rate_hz);
   for (int gyro = 1; gyro >= 0; --gyro) {
     const calib::TriadAllan& t = gyro ? r.gyr : r.acc;
-    const double unit = gyro ? kDeg : 1000.0 / 9.80665;  // deg/s, mg
+    const double unit = gyro ? math::kDegPerRad : 1000.0 / math::kStandardGravity;  // deg/s, mg
     plot::Panel p;
     p.title = gyro ? "gyroscope (fit, deg/s: N per sqrt(Hz), B, K per sqrt(s))"
                    : "accelerometer (fit, mg: N per sqrt(Hz), B, K per sqrt(s))";

@@ -13,6 +13,7 @@
 #include "commands.hpp"
 #include "mimu/io/file_format.hpp"
 #include "mimu/io/recording_writer.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu::cli {
@@ -103,7 +104,7 @@ void run_simulate(const SimulateArgs& a) {
         }
         const sim::NodeOutput out = sim::simulate_node(sc, i, opt, progress);
         const std::string path = node_path(a.output, out.name, count);
-        io::write_simulated_hdf5(path, out);
+        sim::write_simulated_hdf5(path, out);
         const std::string cal = calibration_path(path);
         std::ofstream f(cal, std::ios::binary);
         f << io::calibration_json(out.calibration);

@@ -9,7 +9,7 @@
 int main(int argc, char** argv) {
   CLI::App app{"mimu: high-rate wearable MIMU orientation tracking (see README.md)"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "mimu 0.1.0");
+  app.set_version_flag("--version", "mimu " MIMU_VERSION);
   mimu::cli::add_fuse_command(app);
   mimu::cli::add_eval_command(app);
   mimu::cli::add_tune_command(app);

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "../common/flat_config.hpp"
-#include "mimu/hub/plugin_abi.h"
+#include "mimu/hub/plugins/plugin_abi.h"
 #include "step_detector.hpp"
 
 namespace {

@@ -23,7 +23,7 @@
 #include "mimu/body/calibration.hpp"
 #include "mimu/body/joint_angles.hpp"
 #include "mimu/body/reset.hpp"
-#include "mimu/hub/plugin_abi.h"
+#include "mimu/hub/plugins/plugin_abi.h"
 
 namespace {
 

@@ -34,7 +34,14 @@ def uses_static_gyro_bias_by_default(name: str) -> bool: ...
 class Filter:
     """A registry filter: robust, ekf2, ekf1, madgwick, mahony."""
 
-    def __init__(self, name: str = "robust", params: Optional[Dict[str, Any]] = None) -> None: ...
+    def __init__(
+        self,
+        name: str = "robust",
+        params: Optional[Dict[str, Any]] = None,
+        *,
+        static_gyro_bias: Optional[bool] = None,
+        repeated_mag_as_missing: Optional[bool] = None,
+    ) -> None: ...
     def reset(self) -> None: ...
     def update(
         self,

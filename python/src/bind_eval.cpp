@@ -3,6 +3,7 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/eval/benchmark.hpp"
 #include "mimu/eval/metrics.hpp"
 #include "mimu/eval/offline.hpp"
@@ -156,10 +157,9 @@ Returns Estimates in `frame` (enu, ned, nwu) with ZXY Euler angles.
       [](const DoubleArray& quat) {
         const auto q = rows_from<4>(quat, "quat");
         std::vector<Eigen::Vector3d> out(q.size());
-        constexpr double kDeg = 180.0 / M_PI;
         for (std::size_t i = 0; i < q.size(); ++i) {
           const auto e = math::euler_zxy_from_quat<double>(q[i]);
-          out[i] = Eigen::Vector3d(e.yaw * kDeg, e.pitch * kDeg, e.roll * kDeg);
+          out[i] = Eigen::Vector3d(e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad, e.roll * math::kDegPerRad);
         }
         return array_from<3>(out);
       },

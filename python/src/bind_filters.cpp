@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "bindings.hpp"
+#include "mimu/eval/node_front_end.hpp"
 #include "mimu/fusion/registry.hpp"
 #include "numpy_util.hpp"
 
@@ -35,26 +36,27 @@ using fusion::OrientationFilter;
 
 class Filter {
  public:
-  Filter(const std::string& name, const pyb::object& params)
+  Filter(const std::string& name, const pyb::object& params, std::optional<bool> static_gyro_bias,
+         std::optional<bool> repeated_mag_as_missing)
       : name_(name), params_(json_from(params)) {
-    filter_ = fusion::make_filter<double>(name_, params_);
+    opt_.filter = name_;
+    opt_.params = params_;
+    opt_.static_gyro_bias = static_gyro_bias;
+    opt_.repeated_mag_as_missing = repeated_mag_as_missing;
+    make();
   }
 
-  void reset() { filter_->reset(); }
+  void reset() { make(); }
 
   DoubleArray update(const DoubleArray& gyr, const DoubleArray& acc, const pyb::object& mag,
                      const pyb::object& t, const pyb::object& t_ns) {
-    fusion::ImuSample<double> s;
     if (t.is_none() == t_ns.is_none())
       throw pyb::value_error("update: give the sample time as exactly one of t (s) or t_ns (ns)");
-    s.t_ns = t.is_none() ? t_ns.cast<std::int64_t>() : std::llround(t.cast<double>() * 1e9);
-    s.gyr = vec3_from(gyr, "gyr");
-    s.acc = vec3_from(acc, "acc");
-    if (!mag.is_none()) {
-      s.mag = vec3_from(DoubleArray(mag), "mag");
-      s.has_mag = !s.mag.array().isNaN().all();
-    }
-    filter_->update(s);
+    const std::int64_t t_ns_ =
+        t.is_none() ? t_ns.cast<std::int64_t>() : std::llround(t.cast<double>() * 1e9);
+    const Eigen::Vector3d m =
+        mag.is_none() ? kNoMag : vec3_from(DoubleArray(mag), "mag");
+    front_->update(t_ns_, vec3_from(gyr, "gyr"), vec3_from(acc, "acc"), m, !mag.is_none());
     return quaternion();
   }
 
@@ -75,30 +77,24 @@ class Filter {
     std::uint32_t* f = flags.mutable_data();
     {
       pyb::gil_scoped_release release;  // the arrays are ours; others may run meanwhile
-      fusion::ImuSample<double> s;
       for (std::size_t i = 0; i < g.size(); ++i) {
-        s.t_ns = times[i];
-        s.gyr = g[i];
-        s.acc = a[i];
-        s.has_mag = !m.empty() && !m[i].array().isNaN().all();
-        s.mag = s.has_mag ? m[i] : Eigen::Vector3d::Zero();
-        filter_->update(s);
-        const auto qi = filter_->quaternion();
+        front_->update(times[i], g[i], a[i], m.empty() ? kNoMag : m[i], !m.empty());
+        const auto qi = front_->filter().quaternion();
         for (int k = 0; k < 4; ++k) q[i * 4 + static_cast<std::size_t>(k)] = qi[k];
-        f[i] = filter_->flags();
+        f[i] = front_->filter().flags();
       }
     }
     return pyb::make_tuple(quat, flags);
   }
 
   DoubleArray quaternion() const {
-    const auto q = filter_->quaternion();
+    const auto q = front_->filter().quaternion();
     DoubleArray out(4);
     for (int k = 0; k < 4; ++k) out.mutable_data()[k] = q[k];
     return out;
   }
-  std::uint32_t flags() const { return filter_->flags(); }
-  bool initialised() const { return filter_->initialised(); }
+  std::uint32_t flags() const { return front_->filter().flags(); }
+  bool initialised() const { return front_->filter().initialised(); }
   const std::string& name() const { return name_; }
 
   /// The full parameter set in force: the defaults overlaid by what was given.
@@ -113,7 +109,8 @@ class Filter {
     d["quaternion"] = quaternion();
     d["flags"] = flags();
     d["initialised"] = initialised();
-    if (auto* r = dynamic_cast<const fusion::RobustFilter<double>*>(filter_.get())) {
+    const fusion::OrientationFilter<double>* filter = &front_->filter();
+    if (auto* r = dynamic_cast<const fusion::RobustFilter<double>*>(filter)) {
       const auto& s = r->state();
       d["bias"] = array_from(Eigen::Vector3d(s.bias));
       d["bias_sigma"] = array_from(Eigen::Vector3d(s.bias_sigma));
@@ -131,11 +128,11 @@ class Filter {
       d["mag_disturbed_duration_s"] = s.mag_disturbed_duration;
       d["mag_undisturbed_duration_s"] = s.mag_undisturbed_duration;
       d["mag_reject_reasons"] = s.mag_reject_reasons;
-    } else if (auto* e2 = dynamic_cast<const fusion::Ekf2<double>*>(filter_.get())) {
+    } else if (auto* e2 = dynamic_cast<const fusion::Ekf2<double>*>(filter)) {
       ekf_state(d, e2->internal_state(), e2->covariance());
-    } else if (auto* e1 = dynamic_cast<const fusion::Ekf1<double>*>(filter_.get())) {
+    } else if (auto* e1 = dynamic_cast<const fusion::Ekf1<double>*>(filter)) {
       ekf_state(d, e1->internal_state(), e1->covariance());
-    } else if (auto* mh = dynamic_cast<const fusion::Mahony<double>*>(filter_.get())) {
+    } else if (auto* mh = dynamic_cast<const fusion::Mahony<double>*>(filter)) {
       d["integral_feedback"] = array_from(Eigen::Vector3d(mh->integral_feedback()));
     }
     return d;
@@ -163,9 +160,16 @@ class Filter {
     d["covariance"] = cov;
   }
 
+  void make() { front_ = std::make_unique<eval::NodeFrontEnd<double>>(opt_); }
+
+  inline static const Eigen::Vector3d kNoMag = Eigen::Vector3d::Constant(std::nan(""));
   std::string name_;
   nlohmann::json params_;
-  std::unique_ptr<OrientationFilter<double>> filter_;
+  eval::NodeFrontEndOptions opt_;
+  // The hub's and run_filter's per-node chain (eval/node_front_end.hpp) with
+  // an identity calibration: the static gyro bias and held magnetometer rows
+  // as the filter's defaults, or as chosen.
+  std::unique_ptr<eval::NodeFrontEnd<double>> front_;
 };
 
 }  // namespace
@@ -212,11 +216,20 @@ Quaternions are [w, x, y, z], the sensor frame relative to ENU. Inputs are
 calibrated readings: gyr in rad/s, acc in m/s^2, mag in uT (a NaN row, or
 mag=None, means no magnetometer sample at that step).
 
-This is the bare filter; run_filter() adds the offline chain of `mimu eval`
-(calibration, the in-field static gyro bias, held magnetometer rows).
+Filter(name, params, static_gyro_bias=None, repeated_mag_as_missing=None):
+the per-node chain of the hub and of `mimu eval` runs in front of the filter,
+so streaming gives what run_filter() gives: the in-field static gyro bias
+(section 4.2; estimated causally from the rest at the start) and a
+magnetometer row equal to the one before it taken as no sample. None picks
+the filter's own default (uses_static_gyro_bias_by_default(name): on for the
+paper's EKFs, which assume a bias-free gyro); False/True force it. The
+inputs must be calibrated; run_filter() also applies a calibration file.
 )doc")
-      .def(pyb::init<const std::string&, const pyb::object&>(), pyb::arg("name") = "robust",
-           pyb::arg("params") = pyb::none())
+      .def(pyb::init<const std::string&, const pyb::object&, std::optional<bool>,
+                     std::optional<bool>>(),
+           pyb::arg("name") = "robust", pyb::arg("params") = pyb::none(), pyb::kw_only(),
+           pyb::arg("static_gyro_bias") = pyb::none(),
+           pyb::arg("repeated_mag_as_missing") = pyb::none())
       .def("reset", &Filter::reset, "Forget the state; the next sample starts the filter again.")
       .def("update", &Filter::update, pyb::arg("gyr"), pyb::arg("acc"),
            pyb::arg("mag") = pyb::none(), pyb::kw_only(), pyb::arg("t") = pyb::none(),

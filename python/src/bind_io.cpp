@@ -67,7 +67,8 @@ void bind_io(pyb::module_& m) {
 One node's recording: gyr (rad/s), acc (m/s^2), mag (uT; NaN rows: no sample)
 as (N, 3) arrays, time_ns (int64), optional ref_quat (N, 4) optical reference
 [w, x, y, z] (NaN rows where occluded) and movement (N,) uint8 (1: counts for
-error figures). Properties return copies.
+error figures). The array properties are read-only views of the recording's
+memory (no copy per access; `numpy.array(rec.gyr)` makes a writable copy).
 
 Recording(gyr, acc, mag=None, time=None, sampling_rate_hz=0, ref_quat=None,
 movement=None, info=""): time is seconds (float) or nanoseconds (int64);
@@ -81,32 +82,46 @@ without it, sampling_rate_hz sets an even time base from 0.
       .def_readonly("info", &io::Recording::info, "Free text (BROAD's info attribute).")
       .def_readonly("sampling_rate_hz", &io::Recording::sampling_rate_hz, "Nominal rate, Hz.")
       .def_property_readonly(
-          "time_ns", [](const io::Recording& r) { return vector_array(r.time_ns); },
+          "time_ns",
+          [](const pyb::object& self) {
+            return view_of(self.cast<const io::Recording&>().time_ns, self);
+          },
           "Timestamps, int64 ns.")
       .def_property_readonly(
           "time_s", [](const io::Recording& r) { return time_s(r.time_ns); },
           "Timestamps, s (float64).")
       .def_property_readonly(
-          "gyr", [](const io::Recording& r) { return array_from<3>(r.gyr); },
+          "gyr",
+          [](const pyb::object& self) {
+            return view_of<3>(self.cast<const io::Recording&>().gyr, self);
+          },
           "Gyroscope (N, 3), rad/s.")
       .def_property_readonly(
-          "acc", [](const io::Recording& r) { return array_from<3>(r.acc); },
+          "acc",
+          [](const pyb::object& self) {
+            return view_of<3>(self.cast<const io::Recording&>().acc, self);
+          },
           "Accelerometer (N, 3), m/s^2.")
       .def_property_readonly(
-          "mag", [](const io::Recording& r) { return array_from<3>(r.mag); },
+          "mag",
+          [](const pyb::object& self) {
+            return view_of<3>(self.cast<const io::Recording&>().mag, self);
+          },
           "Magnetometer (N, 3), uT; NaN rows: no sample.")
       .def_property_readonly(
           "ref_quat",
-          [](const io::Recording& r) -> pyb::object {
+          [](const pyb::object& self) -> pyb::object {
+            const auto& r = self.cast<const io::Recording&>();
             if (!r.has_reference()) return pyb::none();
-            return array_from<4>(r.ref_quat);
+            return view_of<4>(r.ref_quat, self);
           },
           "Optical reference (N, 4) [w, x, y, z], or None.")
       .def_property_readonly(
           "movement",
-          [](const io::Recording& r) -> pyb::object {
+          [](const pyb::object& self) -> pyb::object {
+            const auto& r = self.cast<const io::Recording&>();
             if (r.movement.empty()) return pyb::none();
-            return vector_array(r.movement);
+            return view_of(r.movement, self);
           },
           "Movement mask (N,) uint8, or None.")
       .def("__len__", &io::Recording::size)

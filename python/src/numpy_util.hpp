@@ -56,6 +56,27 @@ DoubleArray array_from(const std::vector<Eigen::Matrix<double, Cols, 1>>& rows) 
   return out;
 }
 
+/// A read-only (N, Cols) view of rows held by `owner` (no copy): the array
+/// keeps `owner` alive, and numpy refuses writes into it.
+template <int Cols>
+DoubleArray view_of(const std::vector<Eigen::Matrix<double, Cols, 1>>& rows, pyb::handle owner) {
+  static_assert(sizeof(Eigen::Matrix<double, Cols, 1>) == Cols * sizeof(double));
+  DoubleArray out({static_cast<pyb::ssize_t>(rows.size()), static_cast<pyb::ssize_t>(Cols)},
+                  {static_cast<pyb::ssize_t>(Cols * sizeof(double)),
+                   static_cast<pyb::ssize_t>(sizeof(double))},
+                  rows.empty() ? nullptr : rows.front().data(), owner);
+  pyb::detail::array_proxy(out.ptr())->flags &= ~pyb::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return out;
+}
+
+/// A read-only (N,) view of values held by `owner` (no copy).
+template <typename T>
+pyb::array_t<T> view_of(const std::vector<T>& v, pyb::handle owner) {
+  pyb::array_t<T> out(static_cast<pyb::ssize_t>(v.size()), v.data(), owner);
+  pyb::detail::array_proxy(out.ptr())->flags &= ~pyb::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return out;
+}
+
 template <typename T>
 pyb::array_t<T> vector_array(const std::vector<T>& v) {
   pyb::array_t<T> out(static_cast<pyb::ssize_t>(v.size()));

@@ -30,9 +30,25 @@ def test_run_filter_matches_mimu_eval(trial, filt):
 def test_bare_filter_is_run_filter_without_the_chain(trial30):
     rec = trial30
     est = mimu.run_filter(rec, "ekf2", static_gyro_bias=False, repeated_mag_as_missing=False)
-    quat, flags = mimu.Filter("ekf2").update_batch(rec.time_ns, rec.gyr, rec.acc, rec.mag)
+    bare = mimu.Filter("ekf2", static_gyro_bias=False, repeated_mag_as_missing=False)
+    quat, flags = bare.update_batch(rec.time_ns, rec.gyr, rec.acc, rec.mag)
     assert np.array_equal(est.quat, quat)
     assert np.array_equal(est.flags, flags)
+
+
+@pytest.mark.parametrize("name", ["ekf2", "robust"])
+def test_streaming_filter_gives_what_run_filter_gives(trial30, name):
+    # The per-node chain (static gyro bias, held magnetometer rows) runs in
+    # front of a streaming Filter by default, as in run_filter and the hub.
+    rec = trial30
+    est = mimu.run_filter(rec, name)
+    quat, _ = mimu.Filter(name).update_batch(rec.time_ns, rec.gyr, rec.acc, rec.mag)
+    assert np.array_equal(est.quat, quat)
+    if mimu.uses_static_gyro_bias_by_default(name):
+        off, _ = mimu.Filter(name, static_gyro_bias=False).update_batch(
+            rec.time_ns, rec.gyr, rec.acc, rec.mag)
+        assert mimu.broad_errors(quat, rec.ref_quat, rec.movement).total_rmse_deg < \
+            mimu.broad_errors(off, rec.ref_quat, rec.movement).total_rmse_deg
 
 
 def test_error_angles_give_the_rmse(trial01):

@@ -20,6 +20,18 @@ def test_read_a_broad_trial(trial01):
     assert r.source == str(TRIAL01)
 
 
+def test_recording_arrays_are_views_not_copies(trial01):
+    # Indexing rec.gyr[i] in a loop must not copy the whole array each time.
+    r = trial01
+    assert np.shares_memory(r.gyr, r.gyr) and np.shares_memory(r.time_ns, r.time_ns)
+    assert not r.gyr.flags.writeable
+    with pytest.raises(ValueError):
+        r.gyr[0, 0] = 1.0
+    copy = np.array(r.gyr)
+    copy[0, 0] += 1.0
+    assert r.gyr[0, 0] != copy[0, 0]
+
+
 def test_io_errors_carry_the_message(tmp_path):
     with pytest.raises(mimu.IoError, match="nothing.hdf5"):
         mimu.read_recording(str(tmp_path / "nothing.hdf5"))

@@ -2,7 +2,7 @@
 
 #include <fmt/format.h>
 
-#include "../io/hdf5_util.hpp"
+#include "mimu/io/hdf5_util.hpp"
 #include "mimu/io/recording.hpp"
 
 namespace mimu::body {

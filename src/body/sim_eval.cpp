@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "mimu/io/recording_writer.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu::body {
@@ -92,7 +93,7 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
   s.sensor_calibrations.resize(n);
   for_each_node_on_two_threads(n, [&](std::size_t i) {
     const sim::NodeOutput out = sim::simulate_node(sc, index[i], so);
-    s.recordings[i] = io::to_recording(out);
+    s.recordings[i] = sim::to_recording(out);
     s.sensor_calibrations[i] = out.calibration;
     eval::RunOptions ro;
     ro.filter = opt.filter;

@@ -11,6 +11,7 @@
 #include "mimu/eval/offline.hpp"
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/sim/node_recording.hpp"
 
 namespace mimu::exp::detail {
 
@@ -19,7 +20,7 @@ SimRun simulate(const sim::ScenarioConfig& c) {
   s.config = c;
   s.scenario = sim::build_scenario(c);
   s.out = sim::simulate_node(s.scenario, 0, sim::sim_options(c));
-  s.rec = io::to_recording(s.out);
+  s.rec = sim::to_recording(s.out);
   s.rec.source = fmt::format("simulated {} (seed {})", c.scenario, c.seed);
   return s;
 }
@@ -50,13 +51,9 @@ std::vector<Eigen::Vector3d> euler_deg(const std::vector<Eigen::Vector4d>& q) {
       continue;
     }
     const auto a = math::euler_zxy_from_quat<double>(q[i]);
-    e[i] = Eigen::Vector3d(a.yaw, a.pitch, a.roll) / kDeg;
+    e[i] = Eigen::Vector3d(a.yaw, a.pitch, a.roll) / math::kRadPerDeg;
   }
   return e;
-}
-
-double wrap_deg(double a) {
-  return math::wrap_angle<double>(a * kDeg) / kDeg;
 }
 
 double rms(const std::vector<double>& v) {
@@ -68,16 +65,6 @@ double rms(const std::vector<double>& v) {
       ++n;
     }
   return n ? std::sqrt(s / static_cast<double>(n)) : std::nan("");
-}
-
-double percentile(std::vector<double> v, double p) {
-  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = p * static_cast<double>(v.size() - 1);
-  const auto i = static_cast<std::size_t>(pos);
-  const double u = pos - static_cast<double>(i);
-  return i + 1 < v.size() ? (1 - u) * v[i] + u * v[i + 1] : v[i];
 }
 
 std::string filter_color(const std::string& name) {

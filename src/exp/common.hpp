@@ -6,14 +6,13 @@
 #include <string>
 #include <vector>
 
+#include "mimu/math/units.hpp"
 #include "mimu/exp/experiments.hpp"
 #include "mimu/io/recording.hpp"
 #include "mimu/plot/plot.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu::exp::detail {
-
-inline constexpr double kDeg = M_PI / 180.0;
 
 /// One simulated node with everything the experiments need beside it.
 struct SimRun {
@@ -35,9 +34,9 @@ io::Estimates run_filter(const io::Recording& rec, const sensor::NodeCalibration
 std::vector<double> seconds(const std::vector<std::int64_t>& time_ns);
 /// ZXY yaw, pitch, roll in degrees (math/euler.hpp).
 std::vector<Eigen::Vector3d> euler_deg(const std::vector<Eigen::Vector4d>& q);
-double wrap_deg(double a);
+using math::wrap_angle_deg;
 double rms(const std::vector<double>& v);
-double percentile(std::vector<double> v, double p);
+using math::percentile;
 
 /// Line colours per filter (and truth), the same in every figure.
 std::string filter_color(const std::string& name);

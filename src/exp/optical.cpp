@@ -13,6 +13,7 @@
 #include "mimu/eval/metrics.hpp"
 #include "mimu/exp/align.hpp"
 #include "mimu/io/recording_writer.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/random.hpp"
 
 namespace mimu::exp {
@@ -51,8 +52,8 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
   const AlignResult a = estimate_alignment(s.rec, track, ao);
   const double dt_err_ms = (a.time_offset_s - op.clock_offset_s) * 1e3;
   const double x_err =
-      math::quat_angle_between<double>(a.sensor_from_marker, op.sensor_from_marker) / kDeg;
-  const double y_err = math::quat_angle_between<double>(a.world_from_enu, op.world_from_enu) / kDeg;
+      math::quat_angle_between<double>(a.sensor_from_marker, op.sensor_from_marker) / math::kRadPerDeg;
+  const double y_err = math::quat_angle_between<double>(a.world_from_enu, op.world_from_enu) / math::kRadPerDeg;
   const io::Recording aligned = aligned_recording(s.rec, track, a);
 
   // The aligned reference against the truth: what alignment, noise and
@@ -64,7 +65,7 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
       ++missing;
       continue;
     }
-    ref_err.push_back(math::quat_angle_between<double>(aligned.ref_quat[k], s.out.quat[k]) / kDeg);
+    ref_err.push_back(math::quat_angle_between<double>(aligned.ref_quat[k], s.out.quat[k]) / math::kRadPerDeg);
   }
   nlohmann::ordered_json per;
   const std::vector<std::string> filters = {"ekf2", "robust", "ekf1"};
@@ -92,7 +93,7 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
                     {"sensor", c.sensor.name}};
   fj["optical"] = {{"rate_hz", op.rate_hz},
                    {"frames", track.size()},
-                   {"noise_deg", op.noise_rad / kDeg},
+                   {"noise_deg", op.noise_rad / math::kRadPerDeg},
                    {"occlusions_per_s", op.occlusions_per_s}};
   fj["alignment"] = {
       {"true_offset_s", op.clock_offset_s},  {"found_offset_s", a.time_offset_s},
@@ -110,7 +111,7 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
   std::string files_note;
   if (!opt.out_dir.empty()) {
     const auto dir = std::filesystem::path(opt.out_dir) / "optical";
-    io::write_simulated_hdf5((dir / "imu.hdf5").string(), s.out);
+    sim::write_simulated_hdf5((dir / "imu.hdf5").string(), s.out);
     write_optical_csv((dir / "optical.csv").string(), track);
     std::ofstream cal(dir / "imu.calibration.json");
     cal << io::calibration_json(s.out.calibration);
@@ -135,7 +136,7 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
     for (std::size_t k = 0; k < t.size(); ++k) {
       yr[k] = e_ref[k][i];
       yi[k] = e_imu[k][i];
-      ye[k] = wrap_deg(yi[k] - yr[k]);
+      ye[k] = wrap_angle_deg(yi[k] - yr[k]);
     }
     plot::Figure f;
     f.title = fmt::format("Fig. {}: optical reference and IMU tracking (EKF#2), {} (ZXY)", 10 + i,
@@ -174,7 +175,7 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
   pr.ylabel = "deg/s";
   std::vector<double> wi(t.size());
   for (std::size_t k = 0; k < t.size(); ++k)
-    wi[k] = s.out.calibration.gyr.apply(s.rec.gyr[k]).norm() / kDeg;
+    wi[k] = s.out.calibration.gyr.apply(s.rec.gyr[k]).norm() / math::kRadPerDeg;
   const double r0 = c.handheld.initial_rest_s - 0.5, r1 = std::min(c.duration_s, r0 + 8.0);
   pr.series.push_back(series("IMU gyro", t, wi, 1, "#1f77b4", r0, r1));
   std::vector<double> to, wo;
@@ -191,7 +192,7 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
                      math::quat_multiply<double>(math::quat_conjugate<double>(track.quat[k]),
                                                  track.quat[k + 1]))
                      .norm() /
-                 h / kDeg);
+                 h / math::kRadPerDeg);
   }
   plot::Series so = series("optical, differentiated", to, wo, 1, "#d62728", r0, r1);
   so.style = "linespoints";
@@ -232,7 +233,7 @@ the simulator's truth by {:.3f} deg rms ({:.3f} deg at 95 %).
 - Files: {} (run `mimu align` and `mimu eval` on them by hand).
 )",
       c.duration_s, c.seed, c.rate_hz, c.sensor.name, op.rate_hz, op.clock_offset_s,
-      op.noise_rad / kDeg, missing, a.time_offset_s, dt_err_ms, 1e3 / c.rate_hz, x_err, y_err,
+      op.noise_rad / math::kRadPerDeg, missing, a.time_offset_s, dt_err_ms, 1e3 / c.rate_hz, x_err, y_err,
       a.correlation, a.rate_residual_dps, a.rate_samples, rms(ref_err), percentile(ref_err, 0.95),
       [&] {
         std::string rows;

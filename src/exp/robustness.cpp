@@ -38,7 +38,7 @@ Compared compare(const SimRun& s) {
     std::vector<Vector3d> er(eu.size());
     std::vector<double> hd(eu.size());
     for (std::size_t k = 0; k < eu.size(); ++k) {
-      for (int i = 0; i < 3; ++i) er[k][i] = wrap_deg(eu[k][i] - c.truth[k][i]);
+      for (int i = 0; i < 3; ++i) er[k][i] = wrap_angle_deg(eu[k][i] - c.truth[k][i]);
       hd[k] = eval::error_angles(e.quat[k], s.out.quat[k]).heading_deg;
     }
     c.est.push_back(std::move(eu));

@@ -2,9 +2,9 @@
 
 #include <stdexcept>
 
-#include "mimu/hub/register_chain_source.hpp"
-#include "mimu/hub/replay_source.hpp"
-#include "mimu/hub/token.hpp"
+#include "mimu/hub/acquisition/register_chain_source.hpp"
+#include "mimu/hub/acquisition/replay_source.hpp"
+#include "mimu/hub/server/token.hpp"
 
 namespace mimu::hub {
 

@@ -7,8 +7,8 @@
 #include <mutex>
 
 #include "mimu/hub/hub.hpp"
-#include "mimu/hub/plugin_host.hpp"
-#include "mimu/hub/recorder.hpp"
+#include "mimu/hub/plugins/plugin_host.hpp"
+#include "mimu/hub/recording/recorder.hpp"
 
 namespace mimu::hub {
 

@@ -1,4 +1,4 @@
-#include "hdf5_util.hpp"
+#include "mimu/io/hdf5_util.hpp"
 
 #include <fmt/format.h>
 

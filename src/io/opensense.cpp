@@ -14,6 +14,21 @@ namespace mimu::io {
 
 namespace {
 
+/// A time in seconds to nanosecond resolution with trailing zeros dropped
+/// (0.0455, not the 0.04550000000000001 a shortest-round-trip print of a sum
+/// of steps gives): recordings are timed in integer nanoseconds.
+std::string sto_time(double t) {
+  std::string s = fmt::format("{:.9f}", t);
+  while (!s.empty() && s.back() == '0') s.pop_back();
+  if (!s.empty() && s.back() == '.') s.pop_back();
+  return s == "-0" ? "0" : s;
+}
+
+}  // namespace
+
+
+namespace {
+
 constexpr const char* kSuffix = "_imu";
 
 bool ends_with_suffix(const std::string& s) {
@@ -71,7 +86,7 @@ void write_opensense_sto(const std::filesystem::path& path, const OrientationTab
   for (const auto& name : table.names) fmt::format_to(put, "\t{}{}", name, kSuffix);
   fmt::format_to(put, "\n");
   for (std::size_t i = 0; i < table.time_s.size(); ++i) {
-    fmt::format_to(put, "{:.16g}", table.time_s[i]);
+    fmt::format_to(put, "{}", sto_time(table.time_s[i]));
     for (const auto& column : table.quats) {
       const auto& q = column[i];
       fmt::format_to(put, "\t{:.16g},{:.16g},{:.16g},{:.16g}", q[0], q[1], q[2], q[3]);

@@ -23,7 +23,7 @@
 #include <system_error>
 #include <utility>
 
-#include "hdf5_util.hpp"
+#include "mimu/io/hdf5_util.hpp"
 
 namespace mimu::io {
 namespace {

@@ -13,7 +13,7 @@
 #include <memory>
 #include <system_error>
 
-#include "hdf5_util.hpp"
+#include "mimu/io/hdf5_util.hpp"
 
 namespace mimu::io {
 namespace {

@@ -5,7 +5,7 @@
 #include <bit>
 #include <cstring>
 
-#include "mimu/hub/frame.hpp"
+#include "mimu/hub/acquisition/frame.hpp"
 
 namespace mimu::net {
 namespace {

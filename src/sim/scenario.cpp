@@ -1,3 +1,4 @@
+#include "mimu/math/units.hpp"
 #include "mimu/sim/scenario.hpp"
 
 #include <fmt/format.h>
@@ -14,7 +15,6 @@ namespace {
 
 using nlohmann::json;
 constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180.0;
 
 bool is_gait(const std::string& s) {
   return s == "walking" || s == "running";
@@ -164,17 +164,17 @@ class Reader {
     if (j.contains("rest_s")) p.rest_s = range(j.at("rest_s"), path(where, "rest_s"), 0, 1e6);
     if (j.contains("gesture_s"))
       p.gesture_s = range(j.at("gesture_s"), path(where, "gesture_s"), 0.01, 1e6);
-    number(j, where, "max_rate_dps", p.max_rate_rad_s, 1, 1e5, kDeg);
+    number(j, where, "max_rate_dps", p.max_rate_rad_s, 1, 1e5, math::kRadPerDeg);
     number(j, where, "sudden_fraction", p.sudden_fraction, 0, 1);
     if (j.contains("sudden_s"))
       p.sudden_s = range(j.at("sudden_s"), path(where, "sudden_s"), 0.01, 1e6);
-    number(j, where, "sudden_max_rate_dps", p.sudden_max_rate_rad_s, 1, 1e5, kDeg);
-    number(j, where, "max_tilt_deg", p.max_tilt_rad, 0, 180, kDeg);
+    number(j, where, "sudden_max_rate_dps", p.sudden_max_rate_rad_s, 1, 1e5, math::kRadPerDeg);
+    number(j, where, "max_tilt_deg", p.max_tilt_rad, 0, 180, math::kRadPerDeg);
     number(j, where, "workspace_m", p.workspace_m, 0, 100);
-    number(j, where, "wobble_deg", p.wobble_rad, 0, 90, kDeg);
-    number(j, where, "hand_tremor_deg", p.hand_tremor_rad, 0, 10, kDeg);
+    number(j, where, "wobble_deg", p.wobble_rad, 0, 90, math::kRadPerDeg);
+    number(j, where, "hand_tremor_deg", p.hand_tremor_rad, 0, 10, math::kRadPerDeg);
     number(j, where, "impact_m_s2", p.impact_acc_m_s2, 0, 1000);
-    number(j, where, "impact_deg", p.impact_angle_rad, 0, 10, kDeg);
+    number(j, where, "impact_deg", p.impact_angle_rad, 0, 10, math::kRadPerDeg);
     number(j, where, "impact_hz", p.impact_hz, 5, 500);
     if (j.contains("tremor")) {
       const json& a = j.at("tremor");
@@ -194,7 +194,7 @@ class Reader {
         number(a[i], wi, "t_end_s", e.t_end_s, 0, 1e7);
         if (e.t_end_s <= e.t_start_s) fail(path(wi, "t_end_s"), "must be after t_start_s");
         number(a[i], wi, "frequency_hz", e.frequency_hz, 0.1, 100);
-        number(a[i], wi, "angle_amplitude_deg", e.angle_amplitude_rad, 0, 30, kDeg);
+        number(a[i], wi, "angle_amplitude_deg", e.angle_amplitude_rad, 0, 30, math::kRadPerDeg);
         number(a[i], wi, "linear_amplitude_m", e.linear_amplitude_m, 0, 1);
         number(a[i], wi, "ramp_s", e.ramp_s, 0, 1e6);
         p.tremor.push_back(e);
@@ -396,7 +396,7 @@ Scenario build_scenario(const ScenarioConfig& c) {
       NodeMount n;
       n.name = segment_names()[static_cast<std::size_t>(i)];
       n.body = std::make_shared<SegmentMotion>(model, i);
-      const Vec3 jitter = random_unit(rng) * (5.0 * kDeg * rng.uniform());
+      const Vec3 jitter = random_unit(rng) * (5.0 * math::kRadPerDeg * rng.uniform());
       n.mount = math::quat_multiply<double>(
           math::quat_from_rotation_vector<double>(mounts[static_cast<std::size_t>(i)]),
           math::quat_from_rotation_vector<double>(jitter));
@@ -404,7 +404,7 @@ Scenario build_scenario(const ScenarioConfig& c) {
       if (c.gait.mount_offset_deg > 0) {
         // A realistic strapping error on top of the nominal mount, from its
         // own stream so that nothing else in the session changes.
-        const double angle = c.gait.mount_offset_deg * kDeg * mount_rng.uniform(0.5, 1.0);
+        const double angle = c.gait.mount_offset_deg * math::kRadPerDeg * mount_rng.uniform(0.5, 1.0);
         n.mount = math::quat_multiply<double>(
             n.mount, math::quat_from_rotation_vector<double>(random_unit(mount_rng) * angle));
       }
@@ -440,7 +440,7 @@ Scenario build_scenario(const ScenarioConfig& c) {
         const Vec3 quarter(0, 0, kPi / 2 * static_cast<double>(rng.below(4)));
         n.mount = math::quat_multiply<double>(
             math::quat_from_rotation_vector<double>(quarter),
-            math::quat_from_rotation_vector<double>(random_unit(rng) * (3 * kDeg * rng.uniform())));
+            math::quat_from_rotation_vector<double>(random_unit(rng) * (3 * math::kRadPerDeg * rng.uniform())));
       }
       sc.nodes.push_back(n);
     }
@@ -456,7 +456,7 @@ Scenario build_scenario(const ScenarioConfig& c) {
         e.t_start_s = s.t0 + 0.2;
         e.t_end_s = s.t0 + s.duration - 0.2;
         e.frequency_hz = rng.uniform(4.0, 12.0);
-        e.angle_amplitude_rad = rng.uniform(0.3, 1.5) * kDeg;
+        e.angle_amplitude_rad = rng.uniform(0.3, 1.5) * math::kRadPerDeg;
         e.linear_amplitude_m = rng.uniform(0.5e-3, 2e-3);
         e.ramp_s = 0.2;
         eps.push_back(e);

@@ -1,3 +1,4 @@
+#include "mimu/math/units.hpp"
 #include "mimu/sim/sensor_model.hpp"
 
 #include <algorithm>
@@ -6,9 +7,6 @@
 
 namespace mimu::sim {
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kG = 9.80665;  // standard gravity, for datasheet g and ug figures
 constexpr double kHour = 3600.0;
 
 // The datasheets give tolerances as limits; we read them as 3 sigma.
@@ -21,25 +19,25 @@ SensorModel mpu9150() {
   // +-2000 dps at 16.4 LSB/dps, sensitivity tolerance +-3 %, cross-axis +-2 %,
   // initial ZRO tolerance +-20 dps). Bias instability and random walk are not
   // in the datasheet: typical of this class of MEMS gyro (assumed).
-  m.gyr.noise_density = 0.005 * kDeg;
-  m.gyr.bias_instability = 20.0 * kDeg / kHour;
-  m.gyr.random_walk = 2e-4 * kDeg;
-  m.gyr.range = 2000.0 * kDeg;
-  m.gyr.lsb = kDeg / 16.4;
+  m.gyr.noise_density = 0.005 * math::kRadPerDeg;
+  m.gyr.bias_instability = 20.0 * math::kRadPerDeg / kHour;
+  m.gyr.random_walk = 2e-4 * math::kRadPerDeg;
+  m.gyr.range = 2000.0 * math::kRadPerDeg;
+  m.gyr.lsb = math::kRadPerDeg / 16.4;
   m.gyr.scale_sigma = 0.03 * kLimitToSigma;
   m.gyr.cross_axis_sigma = 0.02 * kLimitToSigma;
-  m.gyr.bias_sigma = 20.0 * kDeg * kLimitToSigma;
+  m.gyr.bias_sigma = 20.0 * math::kRadPerDeg * kLimitToSigma;
   // Accelerometer: 400 ug/sqrt(Hz), +-16 g at 2048 LSB/g, +-3 % sensitivity,
   // +-2 % cross-axis, zero-g offset +-80 mg (X, Y). Instability and random
   // walk assumed.
-  m.acc.noise_density = 400e-6 * kG;
-  m.acc.bias_instability = 60e-6 * kG;
+  m.acc.noise_density = 400e-6 * math::kStandardGravity;
+  m.acc.bias_instability = 60e-6 * math::kStandardGravity;
   m.acc.random_walk = 1e-5;
-  m.acc.range = 16.0 * kG;
-  m.acc.lsb = kG / 2048.0;
+  m.acc.range = 16.0 * math::kStandardGravity;
+  m.acc.lsb = math::kStandardGravity / 2048.0;
   m.acc.scale_sigma = 0.03 * kLimitToSigma;
   m.acc.cross_axis_sigma = 0.02 * kLimitToSigma;
-  m.acc.bias_sigma = 80e-3 * kG * kLimitToSigma;
+  m.acc.bias_sigma = 80e-3 * math::kStandardGravity * kLimitToSigma;
   // AK8975: 0.3 uT/LSB, 13 bit (+-4095 LSB, +-1229 uT). Noise (about 0.6 uT
   // rms at 100 Hz), sensitivity spread, soft and hard iron of the board are
   // assumed.
@@ -60,22 +58,22 @@ SensorModel icm20602() {
   // 2048 LSB/g. ZRO (+-1 dps), zero-g offset (+-25 mg), cross-axis (+-2 %),
   // bias instability and random walk: typical values (assumed), better than
   // the MPU-9150's as the paper's Figure 3 shows.
-  m.gyr.noise_density = 0.004 * kDeg;
-  m.gyr.bias_instability = 5.0 * kDeg / kHour;
-  m.gyr.random_walk = 5e-5 * kDeg;
-  m.gyr.range = 2000.0 * kDeg;
-  m.gyr.lsb = kDeg / 16.4;
+  m.gyr.noise_density = 0.004 * math::kRadPerDeg;
+  m.gyr.bias_instability = 5.0 * math::kRadPerDeg / kHour;
+  m.gyr.random_walk = 5e-5 * math::kRadPerDeg;
+  m.gyr.range = 2000.0 * math::kRadPerDeg;
+  m.gyr.lsb = math::kRadPerDeg / 16.4;
   m.gyr.scale_sigma = 0.01 * kLimitToSigma;
   m.gyr.cross_axis_sigma = 0.02 * kLimitToSigma;
-  m.gyr.bias_sigma = 1.0 * kDeg * kLimitToSigma;
-  m.acc.noise_density = 100e-6 * kG;
-  m.acc.bias_instability = 20e-6 * kG;
+  m.gyr.bias_sigma = 1.0 * math::kRadPerDeg * kLimitToSigma;
+  m.acc.noise_density = 100e-6 * math::kStandardGravity;
+  m.acc.bias_instability = 20e-6 * math::kStandardGravity;
   m.acc.random_walk = 4e-6;
-  m.acc.range = 16.0 * kG;
-  m.acc.lsb = kG / 2048.0;
+  m.acc.range = 16.0 * math::kStandardGravity;
+  m.acc.lsb = math::kStandardGravity / 2048.0;
   m.acc.scale_sigma = 0.01 * kLimitToSigma;
   m.acc.cross_axis_sigma = 0.02 * kLimitToSigma;
-  m.acc.bias_sigma = 25e-3 * kG * kLimitToSigma;
+  m.acc.bias_sigma = 25e-3 * math::kStandardGravity * kLimitToSigma;
   // MMC3416xPJ: +-16 G, 16 bit (2048 counts/G: 0.0488 uT/LSB), about 0.15 uT
   // rms at 500 Hz (assumed from its total rms noise figure).
   m.mag.noise_density = 0.0067;

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "mimu/hub/frame.hpp"
+#include "mimu/hub/acquisition/frame.hpp"
 
 namespace mimu::hub::testing {
 

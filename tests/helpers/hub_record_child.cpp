@@ -10,7 +10,7 @@
 #include <thread>
 
 #include "hub_frames.hpp"
-#include "mimu/hub/recorder.hpp"
+#include "mimu/hub/recording/recorder.hpp"
 
 int main(int argc, char** argv) {
   if (argc != 4) {

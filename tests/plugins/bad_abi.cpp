@@ -1,6 +1,6 @@
 // A test plugin built for another ABI version: the hub must refuse it before
 // calling anything but the entry point.
-#include "mimu/hub/plugin_abi.h"
+#include "mimu/hub/plugins/plugin_abi.h"
 
 namespace {
 const mimu_plugin_api kApi = {

@@ -6,7 +6,7 @@
 #include <cstring>
 #include <string>
 
-#include "mimu/hub/plugin_abi.h"
+#include "mimu/hub/plugins/plugin_abi.h"
 
 namespace {
 

@@ -4,7 +4,7 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "mimu/hub/plugin_abi.h"
+#include "mimu/hub/plugins/plugin_abi.h"
 
 namespace {
 

@@ -10,11 +10,11 @@
 #include <string>
 #include <vector>
 
-#include "mimu/hub/hub_control.hpp"
-#include "mimu/hub/pipeline.hpp"
-#include "mimu/hub/plugin_service.hpp"
-#include "mimu/hub/server.hpp"
-#include "mimu/hub/sim_chain_source.hpp"
+#include "mimu/hub/acquisition/pipeline.hpp"
+#include "mimu/hub/acquisition/sim_chain_source.hpp"
+#include "mimu/hub/plugins/plugin_service.hpp"
+#include "mimu/hub/server/hub_control.hpp"
+#include "mimu/hub/server/server.hpp"
 
 namespace mimu::hub {
 

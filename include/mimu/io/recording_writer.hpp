@@ -7,8 +7,9 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Core>
 #include "mimu/io/recording.hpp"
-#include "mimu/sim/simulator.hpp"
+#include "mimu/sensor/calibration.hpp"
 
 namespace mimu::io {
 
@@ -37,18 +38,8 @@ struct Hdf5Extras {
 /// partial file.
 void write_broad_hdf5(const std::string& path, const Recording& rec, const Hdf5Extras& extras = {});
 
-/// A simulated node's readings as a Recording (raw readings, opt_quat = true
-/// orientation), as read_broad_hdf5 would return them.
-Recording to_recording(const sim::NodeOutput& out);
-
-/// The calibration of a simulated node as the calibration JSON document
+/// A node calibration as the calibration JSON document
 /// (sensor::read_calibration_json's layout).
 std::string calibration_json(const sensor::NodeCalibration& cal);
-
-/// A simulated node in the BROAD layout plus its truth: datasets truth_gyr,
-/// truth_acc, truth_mag, truth_pos, truth_gyr_bias (N x 3), calib_{gyr,acc,
-/// mag}_S (3 x 3) and calib_*_b (3); attributes scenario, node,
-/// sensor_model, seed, mag_rate, calibration_json.
-void write_simulated_hdf5(const std::string& path, const sim::NodeOutput& out);
 
 }  // namespace mimu::io

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "mimu/math/quaternion.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::math {
 
@@ -42,15 +43,6 @@ Quat<T> quat_from_euler_zxy(const EulerZxy<T>& e) {
   const Quat<T> qx(std::cos(e.pitch / T(2)), std::sin(e.pitch / T(2)), T(0), T(0));
   const Quat<T> qy(std::cos(e.roll / T(2)), T(0), std::sin(e.roll / T(2)), T(0));
   return quat_multiply(quat_multiply(qz, qx), qy);
-}
-
-/// Wraps an angle to (-pi, pi].
-template <typename T>
-T wrap_angle(T a) {
-  const T two_pi = T(2) * T(M_PI);
-  a = std::fmod(a + T(M_PI), two_pi);
-  if (a <= T(0)) a += two_pi;
-  return a - T(M_PI);
 }
 
 }  // namespace mimu::math

@@ -9,7 +9,7 @@
 #include <memory>
 #include <string>
 
-#include "mimu/hub/frame_sink.hpp"
+#include "mimu/hub/acquisition/frame_sink.hpp"
 #include "mimu/net/clock_sync.hpp"
 #include "mimu/net/stream_publisher.hpp"
 

@@ -135,7 +135,7 @@ constexpr std::size_t pack(const Frame& f, std::span<std::uint8_t, kQuaternionFr
   detail::put_u16(p + 4, f.counter);
   detail::put_u16(p + 6, f.flags);
   detail::put_u32(p + 8, f.timestamp_us);
-  for (int i = 0; i < 4; ++i)
+  for (std::size_t i = 0; i < 4; ++i)
     detail::put_u32(p + 12 + 4 * i, std::bit_cast<std::uint32_t>(f.quat[i]));
   const std::uint16_t crc = crc16_ccitt(out.first(kHeaderSize + kQuaternionPayloadSize));
   p[28] = static_cast<std::uint8_t>(crc >> 8);
@@ -155,7 +155,7 @@ constexpr std::size_t pack(const RawFrame& f, std::span<std::uint8_t, kRawFrameS
   detail::put_u16(p + 4, f.counter);
   detail::put_u16(p + 6, f.flags);
   detail::put_u32(p + 8, f.timestamp_us);
-  for (int i = 0; i < 3; ++i) {
+  for (std::size_t i = 0; i < 3; ++i) {
     detail::put_u16(p + 12 + 2 * i, static_cast<std::uint16_t>(f.gyr[i]));
     detail::put_u16(p + 18 + 2 * i, static_cast<std::uint16_t>(f.acc[i]));
     detail::put_u16(p + 24 + 2 * i, static_cast<std::uint16_t>(f.mag[i]));
@@ -255,7 +255,7 @@ constexpr DecodeResult decode(std::span<const std::uint8_t> in) {
     r.frame.counter = detail::get_u16(p + 4);
     r.frame.flags = detail::get_u16(p + 6);
     r.frame.timestamp_us = detail::get_u32(p + 8);
-    for (int i = 0; i < 4; ++i)
+    for (std::size_t i = 0; i < 4; ++i)
       r.frame.quat[i] = std::bit_cast<float>(detail::get_u32(p + 12 + 4 * i));
     return r;
   }
@@ -263,7 +263,7 @@ constexpr DecodeResult decode(std::span<const std::uint8_t> in) {
   r.raw.counter = detail::get_u16(p + 4);
   r.raw.flags = detail::get_u16(p + 6);
   r.raw.timestamp_us = detail::get_u32(p + 8);
-  for (int i = 0; i < 3; ++i) {
+  for (std::size_t i = 0; i < 3; ++i) {
     r.raw.gyr[i] = static_cast<std::int16_t>(detail::get_u16(p + 12 + 2 * i));
     r.raw.acc[i] = static_cast<std::int16_t>(detail::get_u16(p + 18 + 2 * i));
     r.raw.mag[i] = static_cast<std::int16_t>(detail::get_u16(p + 24 + 2 * i));

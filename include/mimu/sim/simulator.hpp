@@ -37,7 +37,7 @@ struct SimOptions {
 
 /// One node's output: raw readings (S, b, noise, saturation, quantisation
 /// applied: what the node would send), the true orientation, and the truth
-/// beside them. The io layer writes it (io::write_simulated_hdf5).
+/// beside them. sim::write_simulated_hdf5 (node_recording.hpp) writes it.
 struct NodeOutput {
   std::string name;
   std::string scenario, sensor_model, info;

@@ -1,0 +1,80 @@
+// The simulated daisy chain (issue 5, the hub's default source, so that
+// `mimu hub` runs anywhere): N nodes driven by the simulator's lower-body
+// walking scenario. The 7 segments (pelvis, thighs, shanks, feet) are
+// simulated once at 1 kHz for `loop_s` seconds and played in a loop; node i
+// plays segment i % 7, chains beyond the first start later in the loop, so
+// that any node count runs. Each node has its own clock (offset and drift),
+// sample counter and magnetometer rate, as a real node would. Faults can be
+// injected per node (drop-out, late, corrupt) to test the pipeline.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "mimu/hub/acquisition/node_source.hpp"
+#include "mimu/sensor/calibration.hpp"
+
+namespace mimu::hub {
+
+struct SimChainOptions {
+  int nodes = 7;
+  double rate_hz = 1000.0;
+  double loop_s = 20.0;  // length of the simulated walk that is played in a loop
+  std::uint64_t seed = 1;
+  std::string scenario = "walking";  // any lower-body gait scenario: walking | running
+};
+
+class SimChainSource : public NodeSource {
+ public:
+  /// Simulates the segments (about 0.01 s of CPU per simulated second per segment).
+  /// Throws std::invalid_argument for a bad option.
+  explicit SimChainSource(const SimChainOptions& opt);
+
+  std::vector<NodeInfo> nodes() const override { return info_; }
+  bool supports_rate(double hz) const override;
+  void set_rate(double hz) override;
+  double rate() const override { return rate_.load(); }
+  bool read_tick(std::uint64_t tick, std::vector<RawNodeSample>& out) override;
+
+  /// Each node's calibration record as the node would store it (Eq. 1-3's S, b).
+  std::vector<sensor::NodeCalibration> calibrations() const;
+  /// Each node's true orientation at its last sample (for tests).
+  math::Quat<double> truth(std::size_t node) const;
+
+  /// Fault injection: from now on node `node` reports `status` for `ticks`
+  /// ticks (kMissing: silent; kLate: delivered late; kCorrupt: CRC failure).
+  void inject_fault(std::size_t node, NodeStatus status, std::uint64_t ticks);
+
+  static constexpr double kBaseRateHz = 1000.0;
+
+ private:
+  struct Segment {
+    std::vector<Eigen::Vector3d> gyr, acc, mag;  // raw, mag NaN between its samples
+    std::vector<Eigen::Vector4d> quat;
+    sensor::NodeCalibration calibration;
+  };
+  struct NodeState {
+    std::size_t segment = 0;
+    double position = 0;  // in base samples, into the segment's loop
+    std::uint16_t counter = 0;
+    std::int64_t clock_offset_ns = 0;
+    double clock_drift = 0;  // fractional (ppm * 1e-6)
+    std::int64_t device_time_ns = 0;
+    NodeStatus fault = NodeStatus::kOk;
+    std::uint64_t fault_ticks = 0;
+    std::size_t last_index = 0;
+  };
+
+  std::vector<Segment> segments_;
+  std::vector<NodeInfo> info_;
+  std::vector<NodeState> state_;
+  std::atomic<double> rate_;
+  std::mutex fault_mutex_;
+  std::size_t loop_samples_ = 0;
+  std::size_t loop_from_ = 0;  // where the loop starts again (after the standing rest)
+};
+
+}  // namespace mimu::hub

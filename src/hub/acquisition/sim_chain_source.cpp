@@ -1,0 +1,142 @@
+#include "mimu/hub/acquisition/sim_chain_source.hpp"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "mimu/hub/acquisition/pipeline.hpp"
+#include "mimu/sim/scenario.hpp"
+#include "mimu/sim/simulator.hpp"
+
+namespace mimu::hub {
+
+SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz) {
+  if (opt.nodes < 1) throw std::invalid_argument("sim chain: nodes must be at least 1");
+  if (!(opt.loop_s >= 1.0)) throw std::invalid_argument("sim chain: loop_s must be at least 1 s");
+  if (!supports_rate(opt.rate_hz))
+    throw std::invalid_argument("sim chain: rate " + std::to_string(opt.rate_hz) +
+                                " Hz is not 100, 200, 500 or 1000");
+  sim::ScenarioConfig c = sim::default_config(opt.scenario);
+  if (c.scenario != "walking" && c.scenario != "running")
+    throw std::invalid_argument("sim chain: scenario '" + opt.scenario +
+                                "' is not a lower-body one (walking, running)");
+  c.nodes = std::min(opt.nodes, sim::kSegmentCount);
+  c.duration_s = opt.loop_s;
+  c.rate_hz = kBaseRateHz;
+  c.seed = opt.seed;
+  const sim::Scenario sc = sim::build_scenario(c);
+  const sim::SimOptions so = sim::sim_options(c);
+  for (std::size_t i = 0; i < sc.nodes.size(); ++i) {
+    sim::NodeOutput out = sim::simulate_node(sc, i, so);
+    Segment s;
+    s.gyr = std::move(out.gyr);
+    s.acc = std::move(out.acc);
+    s.mag = std::move(out.mag);
+    s.quat = std::move(out.quat);
+    s.calibration = out.calibration;
+    segments_.push_back(std::move(s));
+  }
+  loop_samples_ = segments_.front().gyr.size();
+  // The loop restarts after the standing rest and the ramp, so that the
+  // gyro bias rest is seen once, at the start, as on a real session.
+  const double loop_from_s = std::min(c.gait.initial_rest_s + c.gait.ramp_s, 0.5 * opt.loop_s);
+
+  for (int i = 0; i < opt.nodes; ++i) {
+    const std::size_t seg = static_cast<std::size_t>(i) % segments_.size();
+    const int chain = i / static_cast<int>(segments_.size());
+    NodeInfo ni;
+    ni.name = sc.nodes[seg].name + (chain > 0 ? "." + std::to_string(chain) : "");
+    ni.model = "sim " + c.sensor_preset;
+    ni.serial = "sim-" + std::to_string(opt.seed) + "-" + std::to_string(i);
+    info_.push_back(ni);
+    NodeState st;
+    st.segment = seg;
+    st.position = chain == 0 ? 0.0
+                             : std::fmod(loop_from_s * kBaseRateHz + 137.0 * chain,
+                                         static_cast<double>(loop_samples_));
+    // Each node's own clock: seconds of offset, tens of ppm of drift.
+    st.clock_offset_ns = static_cast<std::int64_t>(1e9 * (1.0 + 0.37 * i));
+    st.clock_drift = 1e-6 * (((i * 37) % 101) - 50);
+    st.device_time_ns = st.clock_offset_ns;
+    state_.push_back(st);
+  }
+  loop_from_ = static_cast<std::size_t>(loop_from_s * kBaseRateHz);
+}
+
+bool SimChainSource::supports_rate(double hz) const {
+  return is_rate_preset(hz);
+}
+
+void SimChainSource::set_rate(double hz) {
+  if (!supports_rate(hz)) throw std::invalid_argument("sim chain: unsupported rate");
+  rate_.store(hz);
+}
+
+std::vector<sensor::NodeCalibration> SimChainSource::calibrations() const {
+  std::vector<sensor::NodeCalibration> out;
+  for (std::size_t i = 0; i < state_.size(); ++i) {
+    sensor::NodeCalibration c = segments_[state_[i].segment].calibration;
+    c.node_id = static_cast<std::uint32_t>(i);
+    out.push_back(c);
+  }
+  return out;
+}
+
+math::Quat<double> SimChainSource::truth(std::size_t node) const {
+  const NodeState& st = state_.at(node);
+  return segments_[st.segment].quat[st.last_index];
+}
+
+void SimChainSource::inject_fault(std::size_t node, NodeStatus status, std::uint64_t ticks) {
+  std::lock_guard lock(fault_mutex_);
+  NodeState& st = state_.at(node);
+  st.fault = status;
+  st.fault_ticks = ticks;
+}
+
+bool SimChainSource::read_tick(std::uint64_t, std::vector<RawNodeSample>& out) {
+  const double hz = rate_.load();
+  const double step = kBaseRateHz / hz;
+  const auto period_ns = static_cast<std::int64_t>(std::llround(1e9 / hz));
+  out.resize(state_.size());
+  const std::int64_t now = hub_now_ns();
+  std::lock_guard lock(fault_mutex_);
+  for (std::size_t i = 0; i < state_.size(); ++i) {
+    NodeState& st = state_[i];
+    const Segment& seg = segments_[st.segment];
+    const auto k = static_cast<std::size_t>(st.position);
+    st.last_index = k;
+    st.position += step;
+    if (st.position >= static_cast<double>(loop_samples_))
+      st.position = static_cast<double>(loop_from_) +
+                    std::fmod(st.position - static_cast<double>(loop_samples_),
+                              static_cast<double>(loop_samples_ - loop_from_));
+    ++st.counter;  // the node samples whether or not its sample arrives
+    st.device_time_ns += static_cast<std::int64_t>(
+        std::llround(static_cast<double>(period_ns) * (1.0 + st.clock_drift)));
+
+    RawNodeSample& r = out[i];
+    r.counter = st.counter;
+    r.device_time_ns = st.device_time_ns;
+    r.receive_time_ns = now;
+    r.gyr = seg.gyr[k];
+    r.acc = seg.acc[k];
+    r.has_mag = !std::isnan(seg.mag[k].x());
+    r.mag = r.has_mag ? seg.mag[k] : Eigen::Vector3d::Zero();
+    r.status = NodeStatus::kOk;
+    if (st.fault_ticks > 0) {
+      --st.fault_ticks;
+      r.status = st.fault;
+      if (st.fault == NodeStatus::kMissing) {
+        r.gyr = r.acc = r.mag = Eigen::Vector3d::Zero();
+        r.has_mag = false;
+      } else if (st.fault == NodeStatus::kCorrupt) {
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        r.gyr = Eigen::Vector3d::Constant(nan);  // what a failed CRC may leave
+      }
+    }
+  }
+  return true;
+}
+
+}  // namespace mimu::hub
