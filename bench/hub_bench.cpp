@@ -8,8 +8,8 @@
 #include <thread>
 
 #include "mimu/hub/hub.hpp"
-#include "mimu/math/units.hpp"
 #include "mimu/hub/server/hub_client.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::bench {
 

@@ -15,10 +15,10 @@
 
 #include "mimu/eval/offline.hpp"
 #include "mimu/io/opensense.hpp"
-#include "mimu/sensor/calibration.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording.hpp"
 #include "mimu/plot/plot.hpp"
+#include "mimu/sensor/calibration.hpp"
 
 namespace fs = std::filesystem;
 using mimu::io::IoError;
@@ -263,16 +263,16 @@ TEST(ExportCommand, SimulatedChainBecomesOneTable) {
   // one file per input is taken.
   const fs::path cal = dir / "identity.json";
   mimu::sensor::write_calibration_json(cal.string(), mimu::sensor::NodeCalibration{});
-  EXPECT_NE(std::system((cmd.substr(0, cmd.size() - 12) + " --calibration " + cal.string() +
-                         " 2>/dev/null")
-                            .c_str()),
+  EXPECT_NE(std::system(
+                (cmd.substr(0, cmd.size() - 12) + " --calibration " + cal.string() + " 2>/dev/null")
+                    .c_str()),
             0);
-  const std::string four = cal.string() + "," + cal.string() + "," + cal.string() + "," +
-                           cal.string();
-  EXPECT_EQ(std::system((cmd.substr(0, cmd.size() - 12) + " --calibrations " + four +
-                         " 2>/dev/null")
-                            .c_str()),
-            0);
+  const std::string four =
+      cal.string() + "," + cal.string() + "," + cal.string() + "," + cal.string();
+  EXPECT_EQ(
+      std::system(
+          (cmd.substr(0, cmd.size() - 12) + " --calibrations " + four + " 2>/dev/null").c_str()),
+      0);
   EXPECT_NE(std::system((cmd.substr(0, cmd.size() - 12) + " --calibrations " + cal.string() +
                          " 2>/dev/null")
                             .c_str()),

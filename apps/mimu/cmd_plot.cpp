@@ -15,12 +15,12 @@
 #include <numbers>
 
 #include "commands.hpp"
-#include "mimu/math/units.hpp"
 #include "mimu/calib/allan_report.hpp"
 #include "mimu/eval/benchmark.hpp"
 #include "mimu/eval/metrics.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/plot/plot.hpp"
 
 namespace mimu::cli {
@@ -95,8 +95,10 @@ void plot_orientation(const PlotArgs& a) {
     const auto e = math::euler_zxy_from_quat<double>(f.est.quat[i]);
     const bool have_ref = f.rec.ref_quat[i].allFinite();
     const auto r = math::euler_zxy_from_quat<double>(have_ref ? f.rec.ref_quat[i] : f.est.quat[i]);
-    const double ev[3] = {e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad, e.roll * math::kDegPerRad};
-    const double rv[3] = {r.yaw * math::kDegPerRad, r.pitch * math::kDegPerRad, r.roll * math::kDegPerRad};
+    const double ev[3] = {e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad,
+                          e.roll * math::kDegPerRad};
+    const double rv[3] = {r.yaw * math::kDegPerRad, r.pitch * math::kDegPerRad,
+                          r.roll * math::kDegPerRad};
     for (int c = 0; c < 3; ++c) {
       est[c].push_back(ev[c]);
       ref[c].push_back(have_ref ? rv[c] : std::nan(""));

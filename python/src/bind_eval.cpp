@@ -3,11 +3,11 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
-#include "mimu/math/units.hpp"
 #include "mimu/eval/benchmark.hpp"
 #include "mimu/eval/metrics.hpp"
 #include "mimu/eval/offline.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 #include "numpy_util.hpp"
 
 namespace mimu::py {
@@ -159,7 +159,8 @@ Returns Estimates in `frame` (enu, ned, nwu) with ZXY Euler angles.
         std::vector<Eigen::Vector3d> out(q.size());
         for (std::size_t i = 0; i < q.size(); ++i) {
           const auto e = math::euler_zxy_from_quat<double>(q[i]);
-          out[i] = Eigen::Vector3d(e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad, e.roll * math::kDegPerRad);
+          out[i] = Eigen::Vector3d(e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad,
+                                   e.roll * math::kDegPerRad);
         }
         return array_from<3>(out);
       },

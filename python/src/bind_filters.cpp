@@ -54,8 +54,7 @@ class Filter {
       throw pyb::value_error("update: give the sample time as exactly one of t (s) or t_ns (ns)");
     const std::int64_t t_ns_ =
         t.is_none() ? t_ns.cast<std::int64_t>() : std::llround(t.cast<double>() * 1e9);
-    const Eigen::Vector3d m =
-        mag.is_none() ? kNoMag : vec3_from(DoubleArray(mag), "mag");
+    const Eigen::Vector3d m = mag.is_none() ? kNoMag : vec3_from(DoubleArray(mag), "mag");
     front_->update(t_ns_, vec3_from(gyr, "gyr"), vec3_from(acc, "acc"), m, !mag.is_none());
     return quaternion();
   }

@@ -61,10 +61,10 @@ DoubleArray array_from(const std::vector<Eigen::Matrix<double, Cols, 1>>& rows) 
 template <int Cols>
 DoubleArray view_of(const std::vector<Eigen::Matrix<double, Cols, 1>>& rows, pyb::handle owner) {
   static_assert(sizeof(Eigen::Matrix<double, Cols, 1>) == Cols * sizeof(double));
-  DoubleArray out({static_cast<pyb::ssize_t>(rows.size()), static_cast<pyb::ssize_t>(Cols)},
-                  {static_cast<pyb::ssize_t>(Cols * sizeof(double)),
-                   static_cast<pyb::ssize_t>(sizeof(double))},
-                  rows.empty() ? nullptr : rows.front().data(), owner);
+  DoubleArray out(
+      {static_cast<pyb::ssize_t>(rows.size()), static_cast<pyb::ssize_t>(Cols)},
+      {static_cast<pyb::ssize_t>(Cols * sizeof(double)), static_cast<pyb::ssize_t>(sizeof(double))},
+      rows.empty() ? nullptr : rows.front().data(), owner);
   pyb::detail::array_proxy(out.ptr())->flags &= ~pyb::detail::npy_api::NPY_ARRAY_WRITEABLE_;
   return out;
 }

@@ -6,9 +6,9 @@
 #include <string>
 #include <vector>
 
-#include "mimu/math/units.hpp"
 #include "mimu/exp/experiments.hpp"
 #include "mimu/io/recording.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/plot/plot.hpp"
 #include "mimu/sim/scenario.hpp"
 

@@ -52,8 +52,10 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
   const AlignResult a = estimate_alignment(s.rec, track, ao);
   const double dt_err_ms = (a.time_offset_s - op.clock_offset_s) * 1e3;
   const double x_err =
-      math::quat_angle_between<double>(a.sensor_from_marker, op.sensor_from_marker) / math::kRadPerDeg;
-  const double y_err = math::quat_angle_between<double>(a.world_from_enu, op.world_from_enu) / math::kRadPerDeg;
+      math::quat_angle_between<double>(a.sensor_from_marker, op.sensor_from_marker) /
+      math::kRadPerDeg;
+  const double y_err =
+      math::quat_angle_between<double>(a.world_from_enu, op.world_from_enu) / math::kRadPerDeg;
   const io::Recording aligned = aligned_recording(s.rec, track, a);
 
   // The aligned reference against the truth: what alignment, noise and
@@ -65,7 +67,8 @@ ExperimentResult run_optical(const ExperimentOptions& opt) {
       ++missing;
       continue;
     }
-    ref_err.push_back(math::quat_angle_between<double>(aligned.ref_quat[k], s.out.quat[k]) / math::kRadPerDeg);
+    ref_err.push_back(math::quat_angle_between<double>(aligned.ref_quat[k], s.out.quat[k]) /
+                      math::kRadPerDeg);
   }
   nlohmann::ordered_json per;
   const std::vector<std::string> filters = {"ekf2", "robust", "ekf1"};
@@ -233,8 +236,9 @@ the simulator's truth by {:.3f} deg rms ({:.3f} deg at 95 %).
 - Files: {} (run `mimu align` and `mimu eval` on them by hand).
 )",
       c.duration_s, c.seed, c.rate_hz, c.sensor.name, op.rate_hz, op.clock_offset_s,
-      op.noise_rad / math::kRadPerDeg, missing, a.time_offset_s, dt_err_ms, 1e3 / c.rate_hz, x_err, y_err,
-      a.correlation, a.rate_residual_dps, a.rate_samples, rms(ref_err), percentile(ref_err, 0.95),
+      op.noise_rad / math::kRadPerDeg, missing, a.time_offset_s, dt_err_ms, 1e3 / c.rate_hz, x_err,
+      y_err, a.correlation, a.rate_residual_dps, a.rate_samples, rms(ref_err),
+      percentile(ref_err, 0.95),
       [&] {
         std::string rows;
         for (const auto& f : filters)

@@ -100,7 +100,8 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
     const std::size_t ha1 = index_at(seg.t0 + seg.duration + kLandingS, 1000.0, ch.t.size(), true);
     const std::size_t la1 = index_at(seg.t0 + seg.duration + kLandingS, 100.0, cl.t.size(), true);
     double peak = 0, ap_hi = 0, ap_lo = 0;
-    for (std::size_t k = h0; k <= h1; ++k) peak = std::max(peak, hi.out.truth_gyr[k].norm() / math::kRadPerDeg);
+    for (std::size_t k = h0; k <= h1; ++k)
+      peak = std::max(peak, hi.out.truth_gyr[k].norm() / math::kRadPerDeg);
     for (std::size_t k = h0; k <= ha1; ++k) ap_hi = std::max(ap_hi, std::abs(ch.acc[k].norm() - g));
     for (std::size_t k = l0; k <= la1; ++k) ap_lo = std::max(ap_lo, std::abs(cl.acc[k].norm() - g));
     const auto eh = integrate(hi, ch, h0, h1);
@@ -227,7 +228,8 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
   f9.title = "Fig. 9: rate gyro at 1000 Hz and 100 Hz, fastest gesture";
   f9.panels.push_back(two_rates(fmt::format("gyro {} axis", axes[ax_gyr]), ch.gyr, cl.gyr, ax_gyr,
                                 1.0 / math::kRadPerDeg, "deg/s"));
-  f9.panels.push_back(two_rates("rate norm |w|", ch.gyr, cl.gyr, -1, 1.0 / math::kRadPerDeg, "deg/s"));
+  f9.panels.push_back(
+      two_rates("rate norm |w|", ch.gyr, cl.gyr, -1, 1.0 / math::kRadPerDeg, "deg/s"));
   const std::string fig9 = out.figure(f9, "fig09_gyro.png");
 
   plot::Figure fi;

@@ -26,7 +26,6 @@ std::string sto_time(double t) {
 
 }  // namespace
 
-
 namespace {
 
 constexpr const char* kSuffix = "_imu";

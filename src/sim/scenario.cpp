@@ -1,5 +1,5 @@
-#include "mimu/math/units.hpp"
 #include "mimu/sim/scenario.hpp"
+#include "mimu/math/units.hpp"
 
 #include <fmt/format.h>
 
@@ -404,7 +404,8 @@ Scenario build_scenario(const ScenarioConfig& c) {
       if (c.gait.mount_offset_deg > 0) {
         // A realistic strapping error on top of the nominal mount, from its
         // own stream so that nothing else in the session changes.
-        const double angle = c.gait.mount_offset_deg * math::kRadPerDeg * mount_rng.uniform(0.5, 1.0);
+        const double angle =
+            c.gait.mount_offset_deg * math::kRadPerDeg * mount_rng.uniform(0.5, 1.0);
         n.mount = math::quat_multiply<double>(
             n.mount, math::quat_from_rotation_vector<double>(random_unit(mount_rng) * angle));
       }
@@ -440,7 +441,8 @@ Scenario build_scenario(const ScenarioConfig& c) {
         const Vec3 quarter(0, 0, kPi / 2 * static_cast<double>(rng.below(4)));
         n.mount = math::quat_multiply<double>(
             math::quat_from_rotation_vector<double>(quarter),
-            math::quat_from_rotation_vector<double>(random_unit(rng) * (3 * math::kRadPerDeg * rng.uniform())));
+            math::quat_from_rotation_vector<double>(random_unit(rng) *
+                                                    (3 * math::kRadPerDeg * rng.uniform())));
       }
       sc.nodes.push_back(n);
     }

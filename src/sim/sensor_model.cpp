@@ -1,5 +1,5 @@
-#include "mimu/math/units.hpp"
 #include "mimu/sim/sensor_model.hpp"
+#include "mimu/math/units.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -42,9 +42,9 @@ struct FifoRead {
 /// Full-scale codes (FS_SEL / AFS_SEL), for the daisy-chain raw frame too.
 int gyro_fs_code(int range_dps);  // throws std::invalid_argument
 int accel_fs_code(int range_g);
-double gyro_lsb_per_dps(int code);                   // 131, 65.5, 32.8, 16.4
-double accel_lsb_per_g(int code);                    // 16384, 8192, 4096, 2048
-using math::kStandardGravity;  // the datasheets' g
+double gyro_lsb_per_dps(int code);  // 131, 65.5, 32.8, 16.4
+double accel_lsb_per_g(int code);   // 16384, 8192, 4096, 2048
+using math::kStandardGravity;       // the datasheets' g
 
 class InvenSenseImu {
  public:
