@@ -28,7 +28,7 @@ cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_SANIT
   -DMIMU_WERROR=ON -DMIMU_FIRMWARE=ON -DMIMU_PYTHON=ON -DPython3_EXECUTABLE=/usr/bin/python3
 stage "clang-tidy"
 tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
-"$tidy" -p build-test --quiet --warnings-as-errors='*' \
+"$tidy" -p build-test --quiet --warnings-as-errors='*' --extra-arg=-Wno-unknown-warning-option \
   src/fusion/registry.cpp src/sensor/calibration.cpp src/sensor/calibration_image.cpp
 cmake --build build-test -j"$jobs"
 stage "CTest (ASan/UBSan)"

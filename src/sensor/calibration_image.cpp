@@ -27,7 +27,7 @@ constexpr std::size_t kOffModel = 12;
 constexpr std::size_t kOffDate = kOffModel + kImageStringSize;  // 36
 constexpr std::size_t kOffTemp = kOffDate + kImageStringSize;   // 60
 constexpr std::size_t kOffAxes = kOffTemp + 4;                  // 64: gyr, acc, mag
-constexpr std::size_t kAxisBytes = 12 * 4;                      // S row-major, then b
+constexpr std::size_t kAxisBytes = std::size_t{12} * 4;         // S row-major, then b
 constexpr std::size_t kOffCrc = kOffAxes + 3 * kAxisBytes;      // 208
 static_assert(kOffCrc + 2 == kImageSize);
 constexpr std::uint8_t kFlagTemperature = 0x01;

@@ -29,7 +29,7 @@ struct MadgwickParams {
 /// baselines' internal (NWU-type) state.
 template <typename T>
 math::Quat<T> broad_start_quaternion(const math::Vec3<T>& acc, const math::Vec3<T>& mag) {
-  const math::Vec3<T> z = acc;
+  const math::Vec3<T>& z = acc;
   const math::Vec3<T> x = z.cross(-mag).cross(z);
   const math::Vec3<T> y = z.cross(x);
   math::Mat3<T> r;
