@@ -9,6 +9,8 @@
 #include <numbers>
 #include <set>
 
+#include "mimu/sim/mag_sweep.hpp"
+
 namespace mimu::sim {
 namespace {
 
@@ -226,7 +228,7 @@ class Reader {
 }  // namespace
 
 std::vector<std::string> scenario_names() {
-  return {"static", "handheld", "sudden", "tremor", "magnetic", "walking", "running"};
+  return {"static", "handheld", "sudden", "tremor", "magnetic", "walking", "running", "magsweep"};
 }
 
 ScenarioConfig default_config(const std::string& name) {
@@ -248,6 +250,13 @@ ScenarioConfig default_config(const std::string& name) {
   } else if (name == "magnetic") {
     c.handheld.rest_s = {4.0, 6.0};
     c.auto_disturbances = true;
+  } else if (name == "magsweep") {
+    // A hand-held magnetometer calibration sweep (mag_sweep.hpp): picked up
+    // and turned at once, ~170 deg/s at most, in a place chosen for it (away
+    // from steel: a sixth of the default building field variation).
+    c.handheld.initial_rest_s = 0.0;
+    c.handheld.max_rate_rad_s = 3.0;
+    c.field_variation_ut = 0.5;
   } else if (is_gait(name)) {
     c.nodes = kSegmentCount;
     c.gait.kind = name == "walking" ? GaitKind::kWalking : GaitKind::kRunning;
@@ -417,7 +426,15 @@ Scenario build_scenario(const ScenarioConfig& c) {
   } else {
     std::shared_ptr<const BodyMotion> body;
     std::shared_ptr<HandheldMotion> hand;
-    if (c.scenario == "static") {
+    if (c.scenario == "magsweep") {
+      MagSweepParams mp;
+      mp.initial_rest_s = c.handheld.initial_rest_s;
+      mp.peak_rate_rad_s = c.handheld.max_rate_rad_s;
+      mp.hand_tremor_rad = c.handheld.hand_tremor_rad;
+      mp.centre_m = c.handheld.centre_m;
+      body = std::make_shared<MagSweepMotion>(mp, c.seed);
+      sc.movement_from_s = std::min(c.handheld.initial_rest_s, c.duration_s * 0.5);
+    } else if (c.scenario == "static") {
       const Vec3 tilt =
           Vec3(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-kPi, kPi));
       body = std::make_shared<StaticMotion>(math::quat_from_rotation_vector<double>(tilt),
