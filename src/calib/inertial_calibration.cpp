@@ -117,7 +117,38 @@ AccelCalResult fit_accelerometer(const std::vector<Eigen::Vector3d>& means,
         "9 parameters; add poses in other orientations",
         lm.rcond));
   if (!lm.converged) res.warnings.push_back("the fit did not converge in the iteration limit");
+
+  // Leave-one-out: each pose against a fit of the others (started from the
+  // full fit, so a few iterations each).
+  if (m >= 10) {
+    LmOptions lo = opt.lm;
+    lo.progress = nullptr;
+    for (int h = 0; h < m; ++h) {
+      auto fh = [&](const Eigen::VectorXd& x, Eigen::VectorXd& r) {
+        const Eigen::Matrix3d kk = lower_from(x);
+        const Eigen::Vector3d bb = x.head<3>();
+        for (int i = 0, j = 0; i < m; ++i)
+          if (i != h) r[j++] = (kk * (means[static_cast<std::size_t>(i)] - bb)).norm() - g;
+      };
+      const LmResult l1 = levenberg_marquardt(fh, lm.x, m - 1, lo);
+      res.residual_heldout.push_back(
+          (lower_from(l1.x) * (means[static_cast<std::size_t>(h)] - l1.x.head<3>())).norm() - g);
+    }
+    res.rms_heldout = rms(res.residual_heldout);
+  }
   return res;
+}
+
+double interval_noise(std::span<const Eigen::Vector3d> v, const Interval& iv) {
+  const Eigen::Vector3d mean = interval_mean(v, iv);
+  double s = 0;
+  std::size_t n = 0;
+  for (std::size_t i = iv.begin; i < iv.end && i < v.size(); ++i) {
+    if (!v[i].allFinite()) continue;
+    s += (v[i] - mean).squaredNorm();
+    ++n;
+  }
+  return n > 1 ? std::sqrt(s / (3.0 * static_cast<double>(n - 1))) : 0.0;
 }
 
 AccelCalResult calibrate_accelerometer(std::span<const Eigen::Vector3d> acc,
@@ -128,6 +159,12 @@ AccelCalResult calibrate_accelerometer(std::span<const Eigen::Vector3d> acc,
   for (const auto& iv : det.intervals) means.push_back(interval_mean(acc, iv));
   AccelCalResult r = fit_accelerometer(means, opt);
   r.poses = det.intervals;
+  // The noise floor of a pose mean: the rest's per-sample noise over the
+  // square root of the pose's length (the norm residual is one component).
+  const double sigma = interval_noise(acc, det.intervals.front());
+  double s2 = 0;
+  for (const auto& iv : det.intervals) s2 += sigma * sigma / static_cast<double>(iv.size());
+  r.noise_floor = std::sqrt(s2 / static_cast<double>(det.intervals.size()));
   return r;
 }
 
@@ -231,6 +268,52 @@ GyroCalResult calibrate_gyroscope_poses(std::span<const Eigen::Vector3d> gyr,
         "not turn about every axis",
         lm.rcond));
   if (!lm.converged) res.warnings.push_back("the fit did not converge in the iteration limit");
+
+  // Held out: fit on the even motions, evaluate the odd ones, and the other
+  // way round (each motion's residual depends on K alone).
+  if (motions >= 8) {
+    LmOptions lo = lm_opt;
+    lo.progress = nullptr;
+    std::vector<double> held;
+    for (std::size_t part = 0; part < 2; ++part) {
+      std::vector<std::size_t> fit_on, test_on;
+      for (std::size_t i = 0; i < motions; ++i) (i % 2 == part ? fit_on : test_on).push_back(i);
+      auto one = [&](const Eigen::Matrix3d& kk, std::size_t i) {
+        const Eigen::Vector4d dq =
+            integrate_rotation(gyr, statics[i].end - 1, statics[i + 1].begin, dt, kk, bias);
+        return Eigen::Vector3d(up[i + 1] - math::rotate_inverse<double>(dq, up[i]));
+      };
+      auto fh = [&](const Eigen::VectorXd& x, Eigen::VectorXd& r) {
+        const Eigen::Matrix3d kk =
+            Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(x.data());
+        for (std::size_t j = 0; j < fit_on.size(); ++j)
+          r.segment<3>(static_cast<Eigen::Index>(3 * j)) = one(kk, fit_on[j]);
+      };
+      const LmResult l1 = levenberg_marquardt(fh, lm.x, static_cast<int>(3 * fit_on.size()), lo);
+      const Eigen::Matrix3d kk =
+          Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(l1.x.data());
+      for (std::size_t i : test_on)
+        held.push_back(2 * std::asin(std::min(1.0, 0.5 * one(kk, i).norm())) / kDeg);
+    }
+    res.rms_heldout = rms(held);
+  }
+  // The floor: white rate noise integrated over each motion (angle random
+  // walk, sigma dt sqrt(n)) and the noise of the two gravity directions.
+  {
+    const double sg = interval_noise(gyr, statics.front());
+    const double sa = interval_noise(acc, statics.front());
+    double s2 = 0;
+    for (std::size_t i = 0; i < motions; ++i) {
+      const double n = static_cast<double>(statics[i + 1].begin - statics[i].end + 1);
+      const double g = std::max(1.0, acc_cal.apply(interval_mean(acc, statics[i])).norm());
+      const double su = sa / g *
+                        std::sqrt(1.0 / static_cast<double>(statics[i].size()) +
+                                  1.0 / static_cast<double>(statics[i + 1].size()));
+      // Two components perpendicular to gravity.
+      s2 += 2.0 * (sg * sg * dt * dt * n + su * su);
+    }
+    res.noise_floor = std::sqrt(s2 / static_cast<double>(motions)) / kDeg;
+  }
   return res;
 }
 
@@ -271,6 +354,30 @@ GyroCalResult calibrate_gyroscope_turntable(std::span<const Eigen::Vector3d> gyr
   res.rms_before = rms(res.residual_before);
   res.rms_after = rms(res.residual_after);
   res.rcond = rc;
+  // Held out: each step against the fit of the others; the floor from the
+  // rate scatter within each plateau (norm of three axes' mean noise).
+  double floor2 = 0;
+  for (std::size_t i = 0; i < spans.size(); ++i) {
+    const double sg = interval_noise(gyr, spans[i]);
+    floor2 += 3.0 * sg * sg / static_cast<double>(spans[i].size());
+  }
+  res.noise_floor = std::sqrt(floor2 / static_cast<double>(spans.size())) / kDeg;
+  if (n > 4) {
+    std::vector<double> held;
+    for (Eigen::Index h = 0; h < n; ++h) {
+      Eigen::MatrixXd wh(4, n - 1), mh(3, n - 1);
+      for (Eigen::Index i = 0, j = 0; i < n; ++i)
+        if (i != h) {
+          wh.col(j) = w.col(i);
+          mh.col(j++) = mraw.col(i);
+        }
+      const Eigen::Matrix4d a = wh * wh.transpose();
+      if (Eigen::JacobiSVD<Eigen::Matrix4d>(a).singularValues()[3] < 1e-10 * a.norm()) continue;
+      const Eigen::Matrix<double, 3, 4> sbh = mh * wh.transpose() * a.inverse();
+      held.push_back((mraw.col(h) - sbh * w.col(h)).norm() / kDeg);
+    }
+    res.rms_heldout = rms(held);
+  }
   if (n > 4) {
     // Bias sigma from the residual scatter through (W W^T)^-1.
     double ss = 0;

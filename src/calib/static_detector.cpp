@@ -54,6 +54,46 @@ StaticDetection detect_static(std::span<const Eigen::Vector3d> acc,
     const Eigen::Vector3d var = ((s2[b] - s2[a]) / m - mean.cwiseProduct(mean)).cwiseMax(0.0);
     return std::sqrt(var.sum());
   };
+  // The claimed rest must be still: a window inside it whose statistic
+  // exceeds threshold_factor x the rest's median window (or whose mean rate
+  // leaves the rest's median rate by max_rate) is motion, and a threshold or
+  // gyro bias taken from it would be wrong. Refuse, saying where it moves.
+  {
+    std::vector<double> stats;
+    std::vector<Eigen::Vector3d> rates;
+    for (std::size_t a = 0; a + 2 * half + 1 <= init; ++a) {
+      stats.push_back(stat(a, a + 2 * half + 1));
+      rates.push_back((g1[a + 2 * half + 1] - g1[a]) / static_cast<double>(2 * half + 1));
+    }
+    std::vector<double> sorted = stats;
+    std::nth_element(sorted.begin(),
+                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    const double med = std::max(sorted[sorted.size() / 2], 1e-6);
+    Eigen::Vector3d med_rate = Eigen::Vector3d::Zero();
+    for (int c = 0; c < 3; ++c) {
+      std::vector<double> v;
+      for (const auto& r : rates) v.push_back(r[c]);
+      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+      med_rate[c] = v[v.size() / 2];
+    }
+    for (std::size_t a = 0; a < stats.size(); ++a) {
+      const bool moving = stats[a] > opt.threshold_factor * med ||
+                          (!gyr.empty() && opt.max_rate_rad_s > 0 &&
+                           (rates[a] - med_rate).norm() > opt.max_rate_rad_s);
+      if (!moving) continue;
+      const double t = static_cast<double>(a + 2 * half) / rate_hz;
+      throw std::runtime_error(fmt::format(
+          "the initial rest of {:g} s is not still: the node moves at {:.2f} s (accelerometer "
+          "statistic {:.2g} against {:.2g} m/s^2 over the rest{}); give the length of the real "
+          "rest (at most {:.1f} s here) or record a still start",
+          opt.initial_rest_s, t, stats[a], med,
+          !gyr.empty() && (rates[a] - med_rate).norm() > opt.max_rate_rad_s
+              ? fmt::format(", rate {:.2f} deg/s off the rest's",
+                            (rates[a] - med_rate).norm() * 57.29577951308232)
+              : "",
+          std::floor(10.0 * t) / 10.0));
+    }
+  }
   StaticDetection d;
   d.init_statistic = stat(0, init);
   // Quantisation can make a quiet accelerometer's variance almost zero; keep

@@ -33,6 +33,12 @@ struct AccelCalResult {
   /// |a_cal| - g per pose, m/s^2, with S = I, b = 0 and after the fit.
   std::vector<double> residual_before, residual_after;
   double rms_before = 0, rms_after = 0;
+  /// Leave-one-out: |a_cal| - g of each pose from a fit without it (empty
+  /// with fewer than 10 poses), and its RMS; the expected RMS from the
+  /// sensor noise alone (per-sample noise over the initial rest / sqrt of
+  /// the pose length; 0 when unknown).
+  std::vector<double> residual_heldout;
+  double rms_heldout = 0, noise_floor = 0;
   /// One-sigma uncertainty of b_a (m/s^2) and of the diagonal of S^a
   /// (relative), from the fit's covariance.
   Eigen::Vector3d bias_sigma = Eigen::Vector3d::Zero();
@@ -54,6 +60,10 @@ AccelCalResult calibrate_accelerometer(std::span<const Eigen::Vector3d> acc,
 AccelCalResult fit_accelerometer(const std::vector<Eigen::Vector3d>& pose_means,
                                  const AccelCalOptions& opt = {});
 
+/// Sensor noise of one reading (rad/s or m/s^2, the RMS over the axes of
+/// their standard deviations) over an interval.
+double interval_noise(std::span<const Eigen::Vector3d> v, const Interval& iv);
+
 struct GyroCalResult {
   sensor::AxisCalibration calibration;
   Eigen::Vector3d bias_sigma = Eigen::Vector3d::Zero();  // rad/s, 1 sigma
@@ -62,6 +72,11 @@ struct GyroCalResult {
   /// (angle between predicted and measured gravity), deg/s for steps.
   std::vector<double> residual_before, residual_after;
   double rms_before = 0, rms_after = 0;
+  /// Held out (poses: fitted on every other motion, evaluated on the rest,
+  /// both ways; turn-table: leave one step out), same unit; the residual the
+  /// sensor noise alone explains (0: unknown).
+  double rms_heldout = 0, noise_floor = 0;
+  bool bias_only = false;  // only b was estimated (no residuals)
   double rcond = 0;
   int iterations = 0;
   std::vector<std::string> warnings;

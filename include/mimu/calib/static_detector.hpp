@@ -35,7 +35,10 @@ struct StaticDetection {
 
 /// Finds the static intervals. gyr may be empty (then only the accelerometer
 /// decides). Throws std::invalid_argument when the recording is shorter than
-/// the initial rest plus one window or the rates are inconsistent.
+/// the initial rest plus one window or the rates are inconsistent, and
+/// std::runtime_error (saying when it moves) when the claimed initial rest
+/// contains motion: a window inside it with threshold_factor x the rest's
+/// median statistic, or a mean rate max_rate_rad_s off the rest's.
 StaticDetection detect_static(std::span<const Eigen::Vector3d> acc,
                               std::span<const Eigen::Vector3d> gyr, double rate_hz,
                               const StaticOptions& opt = {});
