@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <fstream>
 #include <numbers>
@@ -12,6 +13,7 @@
 #include "commands.hpp"
 #include "mimu/calib/inertial_calibration.hpp"
 #include "mimu/calib/magnetometer_calibration.hpp"
+#include "mimu/calib/quality_gate.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/sensor/calibration_image.hpp"
 
@@ -22,8 +24,9 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 struct CalibrateArgs {
   std::string sensor, input, output, eeprom, merge, turntable;
-  bool bias_only = false, quiet = false;
+  bool bias_only = false, quiet = false, force = false;
   double gravity = 9.81, field_ut = 0, initial_rest_s = 3.0, threshold = 4.0, temperature = 0;
+  double max_alignment_deg = 5.0, min_coverage = 0.5;
   std::uint32_t node_id = 0;
   std::string sensor_model, date;
   CLI::Option* node_opt = nullptr;
@@ -39,10 +42,21 @@ std::string today_utc() {
   return buf;
 }
 
+/// v with values that print as zero at `digits` decimals made +0 (no "-0.000000").
+double tidy(double v, int digits) {
+  return std::abs(v) < 0.5 * std::pow(10.0, -digits) ? 0.0 : v;
+}
+
 std::string matrix_str(const Eigen::Matrix3d& m) {
+  auto e = [&](int r, int c) { return tidy(m(r, c), 6); };
   return fmt::format(
-      "[[{:.6f}, {:.6f}, {:.6f}], [{:.6f}, {:.6f}, {:.6f}], [{:.6f}, {:.6f}, {:.6f}]]", m(0, 0),
-      m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2));
+      "[[{:.6f}, {:.6f}, {:.6f}], [{:.6f}, {:.6f}, {:.6f}], [{:.6f}, {:.6f}, {:.6f}]]", e(0, 0),
+      e(0, 1), e(0, 2), e(1, 0), e(1, 1), e(1, 2), e(2, 0), e(2, 1), e(2, 2));
+}
+
+std::string vec_str(const Eigen::Vector3d& v, int digits) {
+  return fmt::format("[{:.{}f}, {:.{}f}, {:.{}f}]", tidy(v[0], digits), digits, tidy(v[1], digits),
+                     digits, tidy(v[2], digits), digits);
 }
 
 nlohmann::json vec_json(const Eigen::Vector3d& v) {
@@ -79,6 +93,19 @@ void run_calibrate(const CalibrateArgs& a) {
   nlohmann::json report;
   std::vector<std::string> warnings;
   std::vector<std::string> lines;
+  calib::SensorClass sensor_class;
+  sensor_class.max_alignment_deg = a.max_alignment_deg;
+  std::vector<std::string> gate_failures, gate_advice;
+  // The gate's verdict goes into the report; failures stop the write unless
+  // --force.
+  auto gate = [&](const std::string& key, const calib::GateResult& g) {
+    report[key]["gate"] = {{"passed", g.passed}, {"failed", g.failed}};
+    for (const auto& f : g.failed) gate_failures.push_back(f);
+    if (!g.advice.empty()) gate_advice.push_back(g.advice);
+  };
+  auto units = [&](const std::string& why) {
+    if (!why.empty()) throw std::runtime_error(fmt::format("{}: {}", a.input, why));
+  };
 
   auto accel = [&]() {
     calib::AccelCalOptions o;
@@ -86,6 +113,8 @@ void run_calibrate(const CalibrateArgs& a) {
     o.detection = det;
     o.lm = lm;
     stage = "accelerometer fit";
+    units(calib::check_units_accel(rec.acc, a.gravity));
+    units(calib::check_units_gyro(rec.gyr));
     const calib::AccelCalResult r = calib::calibrate_accelerometer(rec.acc, rec.gyr, rate, o);
     done();
     cal.acc = r.calibration;
@@ -94,20 +123,26 @@ void run_calibrate(const CalibrateArgs& a) {
         "accelerometer: {} static poses; |a| - g RMS {:.4f} m/s^2 raw, {:.5f} m/s^2 calibrated",
         r.poses.size(), r.rms_before, r.rms_after));
     lines.push_back(fmt::format("  S = {}", matrix_str(r.calibration.scale_misalignment())));
-    lines.push_back(fmt::format("  b = [{:.5f}, {:.5f}, {:.5f}] +- [{:.1e}, {:.1e}, {:.1e}] m/s^2",
-                                r.calibration.bias()[0], r.calibration.bias()[1],
-                                r.calibration.bias()[2], r.bias_sigma[0], r.bias_sigma[1],
+    lines.push_back(fmt::format("  b = {} +- [{:.1e}, {:.1e}, {:.1e}] m/s^2",
+                                vec_str(r.calibration.bias(), 5), r.bias_sigma[0], r.bias_sigma[1],
                                 r.bias_sigma[2]));
+    lines.push_back(fmt::format(
+        "  held out (leave one pose out): |a| - g RMS {:.5f} m/s^2; noise floor {:.5f} m/s^2",
+        r.rms_heldout, r.noise_floor));
     report["acc"] = {
         {"method", "multi-position, gravity norm"}, {"poses", r.poses.size()},
         {"rms_before_m_s2", r.rms_before},          {"rms_after_m_s2", r.rms_after},
+        {"rms_heldout_m_s2", r.rms_heldout},        {"noise_floor_m_s2", r.noise_floor},
         {"residuals_m_s2", r.residual_after},       {"bias_sigma_m_s2", vec_json(r.bias_sigma)},
         {"scale_sigma", vec_json(r.scale_sigma)},   {"warnings", r.warnings}};
+    gate("acc", calib::gate_accelerometer(r, sensor_class));
   };
 
   if (a.sensor == "accel") {
     accel();
   } else if (a.sensor == "gyro") {
+    units(calib::check_units_gyro(rec.gyr));
+    units(calib::check_units_accel(rec.acc, a.gravity));
     calib::GyroCalResult r;
     std::string method;
     if (!a.turntable.empty()) {
@@ -115,16 +150,19 @@ void run_calibrate(const CalibrateArgs& a) {
       r = calib::calibrate_gyroscope_turntable(rec.gyr, rate,
                                                calib::read_turntable_json(a.turntable));
     } else if (a.bias_only) {
-      method = "static bias (initial rest)";
+      method = "static bias over the initial rest of";
       const auto n = static_cast<std::size_t>(std::round(a.initial_rest_s * rate));
       if (n < 2 || n > rec.size())
         throw std::runtime_error(
             fmt::format("{}: shorter than the {:g} s initial rest", a.input, a.initial_rest_s));
+      // The claimed rest must be still (the detector refuses motion in it).
+      (void)calib::detect_static(rec.acc, rec.gyr, rate, det);
       Eigen::Vector3d sigma;
       const Eigen::Vector3d b = calib::static_gyro_bias(rec.gyr, {0, n}, &sigma);
       // At rest Eq. 1 reads raw = b: the bias needs no S, so S is kept.
       r.calibration = sensor::AxisCalibration(cal.gyr.scale_misalignment(), b);
       r.bias_sigma = sigma;
+      r.bias_only = true;
     } else {
       method = "multi-position (Tedaldi et al. 2014)";
       if (cal.acc.is_identity()) {
@@ -140,29 +178,41 @@ void run_calibrate(const CalibrateArgs& a) {
     }
     cal.gyr = r.calibration;
     for (const auto& w : r.warnings) warnings.push_back("gyroscope: " + w);
-    lines.push_back(fmt::format("gyroscope ({}): residual RMS {:.3f} before, {:.4f} after ({})",
-                                method, r.rms_before, r.rms_after,
-                                a.turntable.empty() ? "deg per motion" : "deg/s per step"));
+    const char* unit = a.turntable.empty() ? "deg per motion" : "deg/s per step";
+    if (r.bias_only) {
+      lines.push_back(fmt::format("gyroscope ({} {:g} s; S kept)", method, a.initial_rest_s));
+    } else {
+      lines.push_back(fmt::format("gyroscope ({}): residual RMS {:.3f} before, {:.4f} after ({})",
+                                  method, r.rms_before, r.rms_after, unit));
+      lines.push_back(fmt::format("  held out: residual RMS {:.4f}; noise floor {:.4f} ({})",
+                                  r.rms_heldout, r.noise_floor, unit));
+    }
     lines.push_back(fmt::format("  S = {}", matrix_str(r.calibration.scale_misalignment())));
-    lines.push_back(fmt::format("  b = [{:.4f}, {:.4f}, {:.4f}] +- [{:.1e}, {:.1e}, {:.1e}] deg/s",
-                                r.calibration.bias()[0] / kDeg, r.calibration.bias()[1] / kDeg,
-                                r.calibration.bias()[2] / kDeg, r.bias_sigma[0] / kDeg,
+    lines.push_back(fmt::format("  b = {} +- [{:.1e}, {:.1e}, {:.1e}] deg/s",
+                                vec_str(r.calibration.bias() / kDeg, 4), r.bias_sigma[0] / kDeg,
                                 r.bias_sigma[1] / kDeg, r.bias_sigma[2] / kDeg));
-    report["gyr"] = {{"method", method},
-                     {"rms_before", r.rms_before},
-                     {"rms_after", r.rms_after},
-                     {"residuals", r.residual_after},
-                     {"bias_sigma_rad_s", vec_json(r.bias_sigma)},
-                     {"warnings", r.warnings}};
+    report["gyr"] = {
+        {"method", method}, {"bias_sigma_rad_s", vec_json(r.bias_sigma)}, {"warnings", r.warnings}};
+    if (!r.bias_only) {
+      report["gyr"]["rms_before"] = r.rms_before;
+      report["gyr"]["rms_after"] = r.rms_after;
+      report["gyr"]["rms_heldout"] = r.rms_heldout;
+      report["gyr"]["noise_floor"] = r.noise_floor;
+      report["gyr"]["residuals"] = r.residual_after;
+    }
+    gate("gyr", calib::gate_gyroscope(r, sensor_class));
   } else {
     if (cal.acc.is_identity())
       warnings.push_back(
           "magnetometer: no accelerometer calibration given (--merge): aligning to the raw "
           "accelerometer axes");
+    units(calib::check_units_mag(rec.mag));
     calib::MagCalOptions o;
     o.field_ut = a.field_ut;
     o.detection = det;
     o.lm = lm;
+    o.gyr_cal = cal.gyr;
+    o.min_coverage = a.min_coverage;
     stage = "magnetometer fit";
     const calib::MagCalResult r =
         calib::calibrate_magnetometer(rec.mag, rec.acc, rec.gyr, rate, cal.acc, o);
@@ -170,20 +220,42 @@ void run_calibrate(const CalibrateArgs& a) {
     cal.mag = r.calibration;
     for (const auto& w : r.warnings) warnings.push_back("magnetometer: " + w);
     lines.push_back(fmt::format(
-        "magnetometer: {} samples, {} static poses; field norm {:.2f} +- {:.2f} uT (range {:.2f}) "
-        "raw, {:.2f} +- {:.3f} uT (range {:.3f}) calibrated",
-        r.samples, r.poses, r.before.mean, r.before.std, r.before.max - r.before.min, r.after.mean,
-        r.after.std, r.after.max - r.after.min));
+        "magnetometer: {} samples, {} static poses, {} sweep windows; coverage {:.0f} % of the "
+        "sphere; field norm {:.2f} +- {:.2f} uT (range {:.2f}) raw, {:.2f} +- {:.3f} uT (range "
+        "{:.3f}) calibrated",
+        r.samples, r.poses, r.windows, 100 * r.coverage, r.before.mean, r.before.std,
+        r.before.max - r.before.min, r.after.mean, r.after.std, r.after.max - r.after.min));
     lines.push_back(fmt::format(
-        "  dip {:.2f} deg (scatter over poses {:.3f} deg before alignment, {:.3f} after); "
-        "alignment rotation {:.3f} deg",
-        r.dip_deg, r.dip_std_before_deg, r.dip_std_after_deg, r.alignment_angle_deg));
+        "  held out (alternate 5 s blocks): norm RMS {:.3f} uT; noise {:.3f} uT per reading",
+        r.heldout_norm_std_ut, r.noise_ut));
+    lines.push_back(fmt::format(
+        "  dip {:.2f} deg (scatter {:.3f} deg before alignment, {:.3f} after); alignment "
+        "rotation {:.3f} deg from the {}",
+        r.dip_deg, r.dip_std_before_deg, r.dip_std_after_deg, r.alignment_angle_deg,
+        r.alignment_method));
+    if (r.gyro_residual_deg > 0)
+      lines.push_back(fmt::format(
+          "  gyro cross-check: magnetometer-to-gyro rotation {:.3f} deg, {:.3f} deg from the "
+          "accelerometer alignment, residual {:.3f} deg per 0.5 s",
+          r.gyro_alignment_angle_deg, r.gyro_vs_accel_deg, r.gyro_residual_deg));
     lines.push_back(fmt::format("  S = {}", matrix_str(r.calibration.scale_misalignment())));
-    lines.push_back(fmt::format("  b = [{:.3f}, {:.3f}, {:.3f}] uT", r.calibration.bias()[0],
-                                r.calibration.bias()[1], r.calibration.bias()[2]));
-    report["mag"] = {{"method", "ellipsoid fit, constant-dip alignment"},
+    lines.push_back(fmt::format("  b = {} uT", vec_str(r.calibration.bias(), 3)));
+    nlohmann::json segs = nlohmann::json::array();
+    for (const auto& sg : r.segments)
+      segs.push_back({{"t_start_s", sg.t_start_s},
+                      {"t_end_s", sg.t_end_s},
+                      {"norm_ut", sg.norm_ut},
+                      {"dip_deg", sg.dip_deg}});
+    report["mag"] = {{"method", "ellipsoid fit (Vasconcelos et al. 2011), constant-dip alignment"},
+                     {"alignment_from", r.alignment_method},
                      {"samples", r.samples},
                      {"poses", r.poses},
+                     {"windows", r.windows},
+                     {"coverage", r.coverage},
+                     {"heldout_norm_rms_ut", r.heldout_norm_std_ut},
+                     {"noise_ut", r.noise_ut},
+                     {"segments", segs},
+                     {"gyro_vs_accel_deg", r.gyro_vs_accel_deg},
                      {"field_ut", r.field_ut},
                      {"norm_before_ut",
                       {{"mean", r.before.mean},
@@ -200,6 +272,26 @@ void run_calibrate(const CalibrateArgs& a) {
                      {"dip_std_after_deg", r.dip_std_after_deg},
                      {"alignment_angle_deg", r.alignment_angle_deg},
                      {"warnings", r.warnings}};
+    gate("mag", calib::gate_magnetometer(r, sensor_class));
+  }
+
+  for (const auto& w : warnings) fmt::print(stderr, "mimu: warning: {}\n", w);
+  if (!gate_failures.empty()) {
+    std::string msg;
+    for (const auto& f : gate_failures) msg += "\n  failed: " + f;
+    std::string advice;
+    for (const auto& ad : gate_advice) advice += "\n  record instead: " + ad;
+    if (!a.force)
+      throw std::runtime_error(fmt::format(
+          "{}: calibration refused by the quality gate, {} not written:{}{}\n  (--force writes "
+          "it anyway, marked as forced)",
+          a.input, a.output, msg, advice));
+    fmt::print(stderr,
+               "mimu: warning: writing a calibration that failed the quality gate "
+               "(--force):{}\n",
+               msg);
+    report["forced"] = true;
+    report["gate_failures"] = gate_failures;
   }
 
   sensor::write_calibration_json(a.output, cal);
@@ -222,7 +314,6 @@ void run_calibrate(const CalibrateArgs& a) {
     if (!out) throw std::runtime_error(fmt::format("{}: write failed", a.output));
   }
   if (!a.eeprom.empty()) sensor::write_calibration_image(a.eeprom, cal);
-  for (const auto& w : warnings) fmt::print(stderr, "mimu: warning: {}\n", w);
   if (!a.quiet) {
     for (const auto& l : lines) fmt::print("{}\n", l);
     fmt::print(
@@ -253,10 +344,24 @@ void add_calibrate_command(CLI::App& app) {
   cmd->add_option("--field-ut", a->field_ut,
                   "mag: local field norm, uT (default: keep the ellipsoid's volume)");
   cmd->add_option("--initial-rest", a->initial_rest_s,
-                  "The recording starts at rest this long, s (sets the static threshold)")
+                  "The recording starts still for this long, s (sets the static threshold and "
+                  "the gyro bias; refused if the node moves within it)")
       ->capture_default_str();
   cmd->add_option("--threshold", a->threshold,
-                  "Static if the accelerometer variance < this x the initial rest's")
+                  "Static-pose detection: a sample is still when the accelerometer's spread over "
+                  "0.5 s (sqrt of the summed axis variances) is below THRESHOLD times its value "
+                  "over the initial rest (and the gyro within 1 deg/s of the rest's rate). Raise "
+                  "it if still poses are missed, lower it if motion is taken for poses")
+      ->capture_default_str();
+  cmd->add_flag("--force", a->force,
+                "Write the calibration even when it fails the quality gate (marked \"forced\" in "
+                "the file's report)");
+  cmd->add_option("--max-alignment", a->max_alignment_deg,
+                  "mag: largest magnetometer-to-accelerometer rotation the gate accepts, deg")
+      ->capture_default_str();
+  cmd->add_option("--min-coverage", a->min_coverage,
+                  "mag: share of the sphere the sweep must visit (200 equal-area cells)")
+      ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
   a->node_opt = cmd->add_option("--node-id", a->node_id, "Node id to record");
   cmd->add_option("--sensor-model", a->sensor_model, "Sensor model to record");
