@@ -265,11 +265,73 @@ void write_optical_csv(const std::string& path, const sim::OpticalTrack& track) 
   if (!f) throw io::IoError(fmt::format("{}: write failed", path));
 }
 
-AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack& optical,
+sim::OpticalTrack drop_glitch_frames(const sim::OpticalTrack& track, double glitch_deg,
+                                     double max_gap_factor, std::size_t* dropped) {
+  sim::OpticalTrack out = track;
+  std::size_t n = 0;
+  const std::size_t size = track.size();
+  if (size < 8) {
+    if (dropped) *dropped = 0;
+    return out;
+  }
+  std::vector<double> d;
+  for (std::size_t k = 1; k < size; ++k)
+    d.push_back(static_cast<double>(track.time_ns[k] - track.time_ns[k - 1]));
+  std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2), d.end());
+  const double max_gap = max_gap_factor * 3.0 * d[d.size() / 2];
+  // The deviation of frame k from the slerp of frames k - h and k + h (NaN
+  // when one is missing or too far): a real motion is smooth over a few
+  // frames, a marker swap or flip is not.
+  auto deviation = [&](std::size_t k, std::size_t h) {
+    if (k < h || k + h >= size) return kNan;
+    const Vector4d &a = track.quat[k - h], &b = track.quat[k + h], &q = track.quat[k];
+    if (!a.allFinite() || !b.allFinite() || !q.allFinite()) return kNan;
+    const auto ta = track.time_ns[k - h], tb = track.time_ns[k + h];
+    if (static_cast<double>(tb - ta) > max_gap) return kNan;
+    const double u = static_cast<double>(track.time_ns[k] - ta) /
+                     static_cast<double>(std::max<std::int64_t>(tb - ta, 1));
+    return math::quat_angle_between<double>(slerp(a, b, u), q) / kDeg;
+  };
+  for (std::size_t k = 0; k < size; ++k) {
+    if (!track.quat[k].allFinite()) continue;
+    const double d1 = deviation(k, 1), d3 = deviation(k, 3);
+    // A frame without both checks (edges, next to occlusions) is judged by
+    // the one it has.
+    const bool bad1 = std::isnan(d1) || d1 > glitch_deg, bad3 = std::isnan(d3) || d3 > glitch_deg;
+    if ((std::isnan(d1) && std::isnan(d3)) || !bad1 || !bad3) continue;
+    out.quat[k].setConstant(kNan);
+    ++n;
+  }
+  if (dropped) *dropped = n;
+  return out;
+}
+
+std::vector<std::string> alignment_quality_failures(const AlignResult& r, const AlignOptions& opt) {
+  std::vector<std::string> f;
+  if (r.correlation < opt.min_correlation)
+    f.push_back(fmt::format("rate-norm correlation {:.3f} is below {:.2f}", r.correlation,
+                            opt.min_correlation));
+  if (r.relative_residual > opt.max_relative_residual)
+    f.push_back(fmt::format(
+        "rate residual {:.1f} deg/s is {:.0f} % of the rms rate (limit {:.0f} %)",
+        r.rate_residual_dps, 100 * r.relative_residual, 100 * opt.max_relative_residual));
+  const auto total = static_cast<double>(r.rate_samples + r.trimmed_pairs);
+  if (total > 0 && static_cast<double>(r.trimmed_pairs) > opt.max_trimmed_share * total)
+    f.push_back(fmt::format("robust fitting trimmed {} of {} rate pairs (limit {:.0f} %)",
+                            r.trimmed_pairs, r.rate_samples + r.trimmed_pairs,
+                            100 * opt.max_trimmed_share));
+  return f;
+}
+
+AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack& optical_in,
                                const AlignOptions& opt) {
+  AlignResult r;
+  r.cleaned = opt.robust ? drop_glitch_frames(optical_in, opt.glitch_deg, opt.max_gap_factor,
+                                              &r.glitch_frames)
+                         : optical_in;
+  const sim::OpticalTrack& optical = r.cleaned;
   const ImuSide imu(rec, opt);
   const OpticalSide o(optical, rec.time_ns.front(), opt.max_gap_factor);
-  AlignResult r;
 
   // 1. Clock offset: coarse grid over +-max_offset, then a fine one around
   // the peak, each refined by a parabola.
@@ -302,14 +364,45 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
         "{}: only {} optical frames with |w| > {} deg/s: not enough motion for the hand-eye "
         "rotation",
         rec.source.empty() ? "IMU" : rec.source, pairs.size(), opt.min_rate_dps));
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
-  const Eigen::Matrix3d rx = svd.matrixV() * d * svd.matrixU().transpose();
+  auto kabsch = [](const Eigen::Matrix3d& hh) {
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(hh, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+    d(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
+    return Eigen::Matrix3d(svd.matrixV() * d * svd.matrixU().transpose());
+  };
+  Eigen::Matrix3d rx = kabsch(h);
+  if (opt.robust) {
+    // Trimmed refits: pairs whose residual is far above the median are
+    // glitches the frame check missed (longer swaps); X from the rest.
+    for (int round = 0; round < 3; ++round) {
+      std::vector<double> res;
+      for (const auto& [wm, w] : pairs) res.push_back((w - rx * wm).norm());
+      std::vector<double> sorted = res;
+      std::nth_element(sorted.begin(),
+                       sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                       sorted.end());
+      const double cut = opt.trim_factor * sorted[sorted.size() / 2] + opt.trim_floor_dps * kDeg;
+      std::vector<std::pair<Vector3d, Vector3d>> kept;
+      Eigen::Matrix3d hk = Eigen::Matrix3d::Zero();
+      for (std::size_t i = 0; i < pairs.size(); ++i)
+        if (res[i] <= cut) {
+          kept.push_back(pairs[i]);
+          hk += pairs[i].first * pairs[i].second.transpose();
+        }
+      if (kept.size() < 20 || kept.size() == pairs.size()) break;
+      r.trimmed_pairs += pairs.size() - kept.size();
+      pairs = std::move(kept);
+      rx = kabsch(hk);
+    }
+  }
   r.sensor_from_marker = math::quat_from_rotation_matrix<double>(rx);
-  double res2 = 0;
-  for (const auto& [wm, w] : pairs) res2 += (w - rx * wm).squaredNorm();
+  double res2 = 0, w2 = 0;
+  for (const auto& [wm, w] : pairs) {
+    res2 += (w - rx * wm).squaredNorm();
+    w2 += w.squaredNorm();
+  }
   r.rate_residual_dps = std::sqrt(res2 / static_cast<double>(pairs.size())) / kDeg;
+  r.relative_residual = w2 > 0 ? std::sqrt(res2 / w2) : 0.0;
   r.rate_samples = pairs.size();
 
   // 3. Y = q_OE from up (specific force at rest) and north (horizontal field

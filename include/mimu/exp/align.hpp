@@ -41,6 +41,20 @@ struct AlignOptions {
   double rest_rate_dps = 4.0;   // |w| below this (and |f| near g) is rest
   double min_rate_dps = 30.0;   // samples used for X: |w| above this
   double max_gap_factor = 2.5;  // optical frames further apart than this many periods: a gap
+  /// Robust fitting: drop glitch frames (marker swaps, flips) before the
+  /// fit, a frame that leaves both the slerp of its neighbours and of the
+  /// frames three away by more than glitch_deg, then trim the rate pairs
+  /// whose residual exceeds trim_factor x the median residual plus
+  /// trim_floor_dps and fit X again (three rounds).
+  bool robust = false;
+  double glitch_deg = 10.0, trim_factor = 3.0, trim_floor_dps = 10.0;
+  /// The fit-quality thresholds alignment_quality_failures applies (see
+  /// docs/experiments.md): the rate-norm correlation at the offset, and the
+  /// rate residual relative to the rms rate of the samples used.
+  double min_correlation = 0.9, max_relative_residual = 0.2;
+  /// Robust fitting that has to trim more than this share of the rate pairs
+  /// is not dropping glitches but fitting garbage: refused too.
+  double max_trimmed_share = 0.3;
 };
 
 struct AlignResult {
@@ -49,7 +63,13 @@ struct AlignResult {
   Eigen::Vector4d sensor_from_marker = Eigen::Vector4d(1, 0, 0, 0);  // X = q_SM
   Eigen::Vector4d world_from_enu = Eigen::Vector4d(1, 0, 0, 0);      // Y = q_OE
   double rate_residual_dps = 0;  // rms |w_S - R(X) w_M| over the samples used for X
+  double relative_residual = 0;  // the same over the rms |w_S| of those samples
   std::size_t rate_samples = 0, rest_samples = 0, heading_samples = 0;
+  /// Robust fitting: optical frames dropped as glitches, rate pairs trimmed.
+  std::size_t glitch_frames = 0, trimmed_pairs = 0;
+  /// The optical frames the fit used (glitch frames NaN): what
+  /// resample_reference should be given after a robust fit.
+  sim::OpticalTrack cleaned;
   /// The correlation curve of the coarse search, for the report's figure.
   std::vector<double> lag_s, lag_correlation;
 };
@@ -58,6 +78,17 @@ struct AlignResult {
 /// missing) when the recordings do not overlap, have no motion or no rest.
 AlignResult estimate_alignment(const io::Recording& imu, const sim::OpticalTrack& optical,
                                const AlignOptions& opt = {});
+
+/// Frames of the track that jump away from their neighbours (see
+/// AlignOptions::glitch_deg) set to NaN; count returned in `dropped`.
+sim::OpticalTrack drop_glitch_frames(const sim::OpticalTrack& track, double glitch_deg,
+                                     double max_gap_factor, std::size_t* dropped = nullptr);
+
+/// Which documented thresholds the fit misses (empty: it is good enough):
+/// correlation below min_correlation, relative residual above
+/// max_relative_residual, more than max_trimmed_share of the pairs trimmed.
+std::vector<std::string> alignment_quality_failures(const AlignResult& r,
+                                                    const AlignOptions& opt = {});
 
 /// The optical reference as sensor-to-ENU orientations at the IMU's sample
 /// times (NaN where occluded or outside the optical recording).
