@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <memory>
 #include <numbers>
+#include <stdexcept>
 
 #include "mimu/exp/align.hpp"
 #include "mimu/io/readers.hpp"
@@ -88,16 +89,25 @@ TEST(AlignRobust, GlitchFramesAreDroppedAndTheRotationRecovered) {
   mimu::exp::AlignOptions ao;
   ao.calibration = s.out.calibration;
   const auto rec = mimu::io::to_recording(s.out);
-  const auto plain = mimu::exp::estimate_alignment(rec, s.track, ao);
-  EXPECT_FALSE(mimu::exp::alignment_quality_failures(plain, ao).empty())
-      << "correlation " << plain.correlation << ", relative residual " << plain.relative_residual;
+  // The plain fit: refused outright (no correlation peak) or below the
+  // quality thresholds.
+  mimu::exp::AlignResult plain;
+  bool refused = false;
+  try {
+    plain = mimu::exp::estimate_alignment(rec, s.track, ao);
+    refused = !mimu::exp::alignment_quality_failures(plain, ao).empty();
+  } catch (const std::invalid_argument& e) {
+    refused = std::string(e.what()).find("--robust") != std::string::npos;
+  }
+  EXPECT_TRUE(refused) << "correlation " << plain.correlation << ", relative residual "
+                       << plain.relative_residual;
   ao.robust = true;
   const auto robust = mimu::exp::estimate_alignment(rec, s.track, ao);
   EXPECT_TRUE(mimu::exp::alignment_quality_failures(robust, ao).empty())
       << "correlation " << robust.correlation << ", relative residual " << robust.relative_residual;
   const double err_plain =
       mimu::math::quat_angle_between<double>(plain.sensor_from_marker, s.op.sensor_from_marker) /
-      kDeg;
+      kDeg;  // identity when refused outright
   const double err =
       mimu::math::quat_angle_between<double>(robust.sensor_from_marker, s.op.sensor_from_marker) /
       kDeg;

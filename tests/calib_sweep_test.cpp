@@ -24,6 +24,7 @@
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/sensor/calibration_image.hpp"
+#include "mimu/sim/random.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace {
@@ -117,13 +118,18 @@ TEST(CalibSweep, SoftHardIronAndAlignmentFromASweepAlone) {
         calib::calibrate_magnetometer(o.mag, o.acc, o.gyr, o.rate_hz, o.calibration.acc, opt);
     EXPECT_EQ(m.poses, 0u) << preset;
     EXPECT_EQ(m.alignment_method, "sweep");
+    // S^m = (R K)^-1: the soft iron K (symmetric) against the symmetric
+    // polar factor of the true S^-1, the alignment R against its rotation.
     const Eigen::Matrix3d s_true = o.calibration.mag.scale_misalignment();
     const Eigen::Matrix3d s = m.calibration.scale_misalignment();
+    const Eigen::Matrix3d k_true = rotation_part(s_true.inverse()).transpose() * s_true.inverse();
+    const double k_err = (m.soft_iron_inverse - k_true).cwiseAbs().maxCoeff();
     const double s_err = (s - s_true).cwiseAbs().maxCoeff();
     const double b_err = (m.calibration.bias() - o.calibration.mag.bias()).cwiseAbs().maxCoeff();
     const double align_err = angle_deg(rotation_part(s.inverse() * s_true));
     const double dip_true = std::atan2(-c.field_ut.z(), c.field_ut.head<2>().norm()) / kDeg;
-    EXPECT_LT(s_err, 3e-3) << preset << "\n" << s << "\n" << s_true;
+    EXPECT_LT(k_err, 3e-3) << preset << "\n" << m.soft_iron_inverse << "\n" << k_true;
+    EXPECT_LT(s_err, 3e-3 + align_err * kDeg) << preset << "\n" << s << "\n" << s_true;
     EXPECT_LT(b_err, 0.1) << preset;
     EXPECT_LT(align_err, 1.0) << preset;
     EXPECT_NEAR(m.dip_deg, dip_true, 0.3) << preset;
@@ -132,23 +138,24 @@ TEST(CalibSweep, SoftHardIronAndAlignmentFromASweepAlone) {
     const calib::GateResult g = calib::gate_magnetometer(m);
     EXPECT_TRUE(g.ok()) << preset << ": " << (g.failed.empty() ? "" : g.failed.front());
     std::printf(
-        "sweep %s: coverage %.0f %%, %zu windows, max |S - S_true| %.1e, hard iron error %.3f uT, "
+        "sweep %s: coverage %.0f %%, %zu windows, max |K - K_true| %.1e, |S - S_true| %.1e, hard "
+        "iron error %.3f uT, "
         "alignment error %.3f deg (rotation %.2f deg), dip %.3f (truth %.3f), held-out norm RMS "
         "%.3f uT, noise %.3f uT, gyro cross-check %.3f deg off, norm std %.2f -> %.3f uT\n",
-        preset.c_str(), 100 * m.coverage, m.windows, s_err, b_err, align_err, m.alignment_angle_deg,
-        m.dip_deg, dip_true, m.heldout_norm_std_ut, m.noise_ut, m.gyro_vs_accel_deg, m.before.std,
-        m.after.std);
+        preset.c_str(), 100 * m.coverage, m.windows, k_err, s_err, b_err, align_err,
+        m.alignment_angle_deg, m.dip_deg, dip_true, m.heldout_norm_std_ut, m.noise_ut,
+        m.gyro_vs_accel_deg, m.before.std, m.after.std);
   }
 }
 
 TEST(CalibSweep, TooLittleOfTheSphereIsRefused) {
   // The same sweep, keeping only the readings while the field points into
-  // one cap of the sensor frame (what a sweep that never turns the node over
-  // records).
+  // a quarter of the sphere in the sensor frame (what a sweep that never
+  // turns the node over records).
   const auto c = sweep_config("icm20602", 22);
   sim::NodeOutput o = simulate(c);
   for (std::size_t i = 0; i < o.mag.size(); ++i)
-    if (o.truth_mag[i].normalized().z() < 0.3) o.mag[i].setConstant(NAN);
+    if (o.truth_mag[i].normalized().z() < 0.5) o.mag[i].setConstant(NAN);
   try {
     (void)calib::calibrate_magnetometer(o.mag, o.acc, o.gyr, o.rate_hz, o.calibration.acc);
     FAIL() << "no refusal";
@@ -181,7 +188,10 @@ TEST(CalibSweep, CommandCalibratesASweepAndRefusesSplicedPoseLogs) {
                             "--sensor mpu9150 -o " + sweep,
                         st);
   ASSERT_EQ(st, 0) << out;
-  out = run(cli + " calibrate mag " + sweep + " -o " + (dir / "m.json").string(), st);
+  // The node's accelerometer and gyroscope calibration: the simulator's truth.
+  out = run(cli + " calibrate mag " + sweep + " --merge " +
+                (dir / "sweep.calibration.json").string() + " -o " + (dir / "m.json").string(),
+            st);
   EXPECT_EQ(st, 0) << out;
   EXPECT_NE(out.find("from the sweep"), std::string::npos) << out;
   EXPECT_EQ(out.find("-0.000"), std::string::npos) << out;
@@ -253,7 +263,7 @@ sim::ScenarioConfig pose_config(int rests, std::uint64_t seed) {
 
 TEST(CalibGate, NinePosesForNineUnknownsAreRefused) {
   const fs::path dir = fresh_dir("mimu_calib_gate_nine");
-  const auto c = pose_config(8, 41);
+  const auto c = pose_config(7, 41);
   const sim::NodeOutput o = simulate(c);
   const calib::AccelCalResult r = calib::calibrate_accelerometer(o.acc, o.gyr, o.rate_hz);
   ASSERT_EQ(r.pose_means.size(), 9u);
@@ -272,17 +282,21 @@ TEST(CalibGate, NinePosesForNineUnknownsAreRefused) {
 }
 
 TEST(CalibGate, QuasiStaticPosesAreRefused) {
-  // 12 "poses" where the hand never quite stops: tremor of ~1 deg at 4-12 Hz
-  // on every rest, detected as still with a lax threshold; the fit is
-  // implausible or does not hold on held-out poses.
-  sim::ScenarioConfig c = pose_config(14, 43);
-  c.auto_tremor = true;
-  const sim::NodeOutput o = simulate(c);
-  calib::AccelCalOptions opt;
-  opt.detection.threshold_factor = 40;
-  const calib::AccelCalResult r = calib::calibrate_accelerometer(o.acc, o.gyr, o.rate_hz, opt);
+  // Poses where the hand never quite stops: each pose mean carries a
+  // leftover acceleration of ~0.2 m/s^2 (a slow drift of the hand). The fit
+  // still converges, but it does not hold on the poses it did not see.
+  const sim::NodeOutput o = simulate(pose_config(16, 43));
+  const calib::AccelCalResult good = calib::calibrate_accelerometer(o.acc, o.gyr, o.rate_hz);
+  sim::Rng rng(43, 1);
+  std::vector<Eigen::Vector3d> means = good.pose_means;
+  for (auto& m : means) m += 0.2 * Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal());
+  const calib::AccelCalResult r = calib::fit_accelerometer(means);
   const calib::GateResult g = calib::gate_accelerometer(r);
-  EXPECT_FALSE(g.ok()) << "held out " << r.rms_heldout << " floor " << r.noise_floor;
+  EXPECT_TRUE(calib::gate_accelerometer(good).ok());
+  EXPECT_FALSE(g.ok()) << "held out " << r.rms_heldout;
+  bool named = false;
+  for (const auto& f : g.failed) named = named || f.find("held-out") != std::string::npos;
+  EXPECT_TRUE(named);
 }
 
 TEST(CalibGate, GoodPoseSessionPassesEveryGate) {

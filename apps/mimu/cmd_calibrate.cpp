@@ -26,7 +26,7 @@ struct CalibrateArgs {
   std::string sensor, input, output, eeprom, merge, turntable;
   bool bias_only = false, quiet = false, force = false;
   double gravity = 9.81, field_ut = 0, initial_rest_s = 3.0, threshold = 4.0, temperature = 0;
-  double max_alignment_deg = 5.0, min_coverage = 0.5;
+  double max_alignment_deg = 5.0, min_coverage = 0.3;
   std::uint32_t node_id = 0;
   std::string sensor_model, date;
   CLI::Option* node_opt = nullptr;

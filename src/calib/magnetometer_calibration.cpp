@@ -5,6 +5,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 
@@ -484,16 +485,20 @@ MagCalResult calibrate_magnetometer(std::span<const Vector3d> mag, std::span<con
   res.before = norm_spread(all);
   res.after = norm_spread(cal);
 
-  // The field over time: per pose, or per sweep window.
+  // The field over time: per pose, or per sweep window. Without an
+  // accelerometer calibration the raw axes' bias (up to 0.1 g) tilts gravity
+  // by degrees depending on the orientation, so the dip splits nothing then.
+  MagCalOptions seg_opt = opt;
+  if (acc_cal.is_identity()) seg_opt.split_dip_deg = std::numeric_limits<double>::infinity();
   if (use_poses) {
     std::vector<double> norms;
     for (const auto& iv : statics) {
       const Vector3d mm = interval_mean(mag, iv);
       if (mm.allFinite()) norms.push_back(res.calibration.apply(mm).norm());
     }
-    res.segments = field_segments(pose_t, norms, fit.dips, duration, opt);
+    res.segments = field_segments(pose_t, norms, fit.dips, duration, seg_opt);
   } else {
-    res.segments = field_segments(win_t, win_norm, fit.dips, duration, opt);
+    res.segments = field_segments(win_t, win_norm, fit.dips, duration, seg_opt);
   }
   if (res.after.std > 2.0 * res.noise_ut + 0.005 * res.after.mean)
     res.warnings.push_back(fmt::format(

@@ -342,8 +342,10 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
   if (!(corr > 0.3))
     throw std::invalid_argument(fmt::format(
         "{}: the angular-rate norms of IMU and optical track do not correlate within +-{} s "
-        "(best {:.2f}); is there movement in both, and do they overlap?",
-        rec.source.empty() ? "IMU" : rec.source, opt.max_offset_s, corr));
+        "(fit quality: rate-norm correlation {:.3f}); is there movement in both, and do they "
+        "overlap?{}",
+        rec.source.empty() ? "IMU" : rec.source, opt.max_offset_s, corr,
+        opt.robust ? "" : " Glitch frames in the optical track? try robust fitting (--robust)"));
   const double fine = imu.period / 20.0;
   off = search_offset(imu, o, off - 2 * coarse, off + 2 * coarse, fine, corr);
   r.time_offset_s = off;

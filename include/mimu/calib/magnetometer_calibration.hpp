@@ -54,9 +54,9 @@ struct MagCalOptions {
   std::size_t max_fit_samples = 20000;  // the geometric refinement uses at most this many
   LmOptions lm;
   /// Refused below this share of the sphere's 200 equal-area cells visited
-  /// by the field direction (0.5: half the sphere; a full hand-held sweep
-  /// reaches 0.8-0.95, turning about one axis only ~0.1).
-  double min_coverage = 0.5;
+  /// by the field direction (a full hand-held sweep reaches 0.9, a 20-pose
+  /// session with its gestures 0.4, turning about one axis only ~0.1).
+  double min_coverage = 0.3;
   /// Gyroscope calibration for the sweep alignment (identity: raw rates).
   sensor::AxisCalibration gyr_cal;
   double window_s = 2.0;  // sweep alignment: averaging window
