@@ -3,6 +3,8 @@
 // shifted and rotated by known amounts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -114,6 +116,39 @@ TEST(Align, RecoversKnownShiftAndRotationsOnBroadTrial) {
   ASSERT_GT(d.size(), rec.size() / 2);
   std::sort(d.begin(), d.end());
   EXPECT_LT(d[d.size() / 2], 0.2);
+}
+
+TEST(Align, BroadReferencesPassTheQualityThresholds) {
+  // Every BROAD trial's own reference, taken as an optical track: real
+  // optical data the documented thresholds must accept (with and without
+  // robust fitting, which must not drop what is not a glitch).
+  const std::filesystem::path dir(MIMU_BROAD_DIR);
+  if (!std::filesystem::exists(dir)) GTEST_SKIP() << dir << " not found";
+  // The three with the lowest correlation or highest residual of all 17
+  // (docs/experiments.md has the 17); all of them take 3 minutes.
+  for (const char* name : {"05_undisturbed_slow_rotation_with_breaks_B",
+                           "12_undisturbed_slow_translation_C", "21_undisturbed_fast_combined"}) {
+    const std::string path = (dir / (std::string(name) + ".hdf5")).string();
+    if (!std::filesystem::exists(path)) continue;
+    const auto rec = mimu::io::read_broad_hdf5(path);
+    mimu::sim::OpticalTrack t;
+    t.rate_hz = rec.sampling_rate_hz;
+    t.time_ns = rec.time_ns;
+    t.quat = rec.ref_quat;
+    mimu::exp::AlignOptions ao;
+    const auto a = mimu::exp::estimate_alignment(rec, t, ao);
+    ao.robust = true;
+    const auto r = mimu::exp::estimate_alignment(rec, t, ao);
+    const auto bad = mimu::exp::alignment_quality_failures(a, ao);
+    EXPECT_TRUE(bad.empty()) << path << ": " << bad.front();
+    EXPECT_TRUE(mimu::exp::alignment_quality_failures(r, ao).empty()) << path;
+    EXPECT_LT(angle_deg(a.sensor_from_marker, r.sensor_from_marker), 0.5) << path;
+    std::printf(
+        "%s: correlation %.3f, residual %.1f deg/s = %.1f %%; robust: %zu frames dropped, "
+        "%zu pairs trimmed, %.1f %%\n",
+        std::filesystem::path(path).stem().c_str(), a.correlation, a.rate_residual_dps,
+        100 * a.relative_residual, r.glitch_frames, r.trimmed_pairs, 100 * r.relative_residual);
+  }
 }
 
 TEST(Align, OpticalCsvRoundTripAndErrors) {
