@@ -16,6 +16,7 @@
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/math/quaternion.hpp"
 #include "mimu/sensor/calibration_image.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/random.hpp"
 #include "mimu/sim/scenario.hpp"
 
@@ -88,7 +89,7 @@ TEST(AlignRobust, GlitchFramesAreDroppedAndTheRotationRecovered) {
   ASSERT_GT(glitches, 20u);
   mimu::exp::AlignOptions ao;
   ao.calibration = s.out.calibration;
-  const auto rec = mimu::io::to_recording(s.out);
+  const auto rec = mimu::sim::to_recording(s.out);
   // The plain fit: refused outright (no correlation peak) or below the
   // quality thresholds.
   mimu::exp::AlignResult plain;
@@ -130,7 +131,7 @@ TEST(AlignRobust, CommandRefusesPrintsQualityAndWritesWithRobust) {
   add_glitches(s.track, 8);
   const std::string imu = (dir / "imu.hdf5").string(), opt = (dir / "opt.csv").string(),
                     cal = (dir / "cal.json").string(), out = (dir / "aligned.hdf5").string();
-  mimu::io::write_broad_hdf5(imu, mimu::io::to_recording(s.out));
+  mimu::io::write_broad_hdf5(imu, mimu::sim::to_recording(s.out));
   mimu::exp::write_optical_csv(opt, s.track);
   mimu::sensor::write_calibration_json(cal, s.out.calibration);
   const std::string base = std::string(MIMU_CLI_PATH) + " align " + imu + " " + opt +
