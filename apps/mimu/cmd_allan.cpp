@@ -10,13 +10,13 @@
 #include "commands.hpp"
 #include "mimu/calib/allan_report.hpp"
 #include "mimu/io/readers.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/plot/plot.hpp"
 
 namespace mimu::cli {
 namespace {
 
 namespace fs = std::filesystem;
-constexpr double kDeg = std::numbers::pi / 180.0;
 
 struct AllanArgs {
   std::string input, output, overlay;
@@ -46,7 +46,7 @@ plot::Panel panel(const std::vector<const calib::AllanReport*>& reps, bool gyro)
   p.log_x = p.log_y = true;
   const char* colors[3] = {"#d62728", "#2ca02c", "#1f77b4"};
   const char* axes[3] = {"x", "y", "z"};
-  const double unit = gyro ? 1.0 / kDeg : 1000.0 / 9.80665;
+  const double unit = gyro ? 1.0 / math::kRadPerDeg : 1000.0 / 9.80665;
   for (std::size_t r = 0; r < reps.size(); ++r) {
     const calib::TriadAllan& t = gyro ? reps[r]->gyr : reps[r]->acc;
     for (std::size_t a = 0; a < 3; ++a) {
@@ -101,7 +101,8 @@ void run_allan(const AllanArgs& a) {
     for (std::size_t i = 0; i < 3; ++i) {
       const auto& f = r.gyr.fits[i];
       fmt::print("  gyr {} {:>10.5f} d/s/rtHz {:>10.3f} deg/h {:>12.3e} d/s/rts\n", axes[i],
-                 f.noise_density / kDeg, f.bias_instability / kDeg * 3600, f.random_walk / kDeg);
+                 f.noise_density / math::kRadPerDeg, f.bias_instability / math::kRadPerDeg * 3600,
+                 f.random_walk / math::kRadPerDeg);
     }
     for (std::size_t i = 0; i < 3; ++i) {
       const auto& f = r.acc.fits[i];

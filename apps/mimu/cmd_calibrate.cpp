@@ -15,12 +15,11 @@
 #include "mimu/calib/magnetometer_calibration.hpp"
 #include "mimu/calib/quality_gate.hpp"
 #include "mimu/io/readers.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/sensor/calibration_image.hpp"
 
 namespace mimu::cli {
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 
 struct CalibrateArgs {
   std::string sensor, input, output, eeprom, merge, turntable;
@@ -188,9 +187,10 @@ void run_calibrate(const CalibrateArgs& a) {
                                   r.rms_heldout, r.noise_floor, unit));
     }
     lines.push_back(fmt::format("  S = {}", matrix_str(r.calibration.scale_misalignment())));
-    lines.push_back(fmt::format("  b = {} +- [{:.1e}, {:.1e}, {:.1e}] deg/s",
-                                vec_str(r.calibration.bias() / kDeg, 4), r.bias_sigma[0] / kDeg,
-                                r.bias_sigma[1] / kDeg, r.bias_sigma[2] / kDeg));
+    lines.push_back(fmt::format(
+        "  b = {} +- [{:.1e}, {:.1e}, {:.1e}] deg/s",
+        vec_str(r.calibration.bias() / math::kRadPerDeg, 4), r.bias_sigma[0] / math::kRadPerDeg,
+        r.bias_sigma[1] / math::kRadPerDeg, r.bias_sigma[2] / math::kRadPerDeg));
     report["gyr"] = {
         {"method", method}, {"bias_sigma_rad_s", vec_json(r.bias_sigma)}, {"warnings", r.warnings}};
     if (!r.bias_only) {

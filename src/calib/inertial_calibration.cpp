@@ -10,11 +10,10 @@
 #include <stdexcept>
 
 #include "mimu/math/quaternion.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::calib {
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 const char* const kAxis[3] = {"x", "y", "z"};
 
 // x = [b (3), K00, K10, K11, K20, K21, K22]: K = S^-1 lower triangular.
@@ -253,7 +252,7 @@ GyroCalResult calibrate_gyroscope_poses(std::span<const Eigen::Vector3d> gyr,
     auto angle = [](const Eigen::VectorXd& r, std::size_t j) {
       return 2 *
              std::asin(std::min(1.0, 0.5 * r.segment<3>(static_cast<Eigen::Index>(3 * j)).norm())) /
-             kDeg;
+             math::kRadPerDeg;
     };
     res.residual_before.push_back(angle(r0, i));
     res.residual_after.push_back(angle(lm.residuals, i));
@@ -293,7 +292,7 @@ GyroCalResult calibrate_gyroscope_poses(std::span<const Eigen::Vector3d> gyr,
       const Eigen::Matrix3d kk =
           Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(l1.x.data());
       for (std::size_t i : test_on)
-        held.push_back(2 * std::asin(std::min(1.0, 0.5 * one(kk, i).norm())) / kDeg);
+        held.push_back(2 * std::asin(std::min(1.0, 0.5 * one(kk, i).norm())) / math::kRadPerDeg);
     }
     res.rms_heldout = rms(held);
   }
@@ -312,7 +311,7 @@ GyroCalResult calibrate_gyroscope_poses(std::span<const Eigen::Vector3d> gyr,
       // Two components perpendicular to gravity.
       s2 += 2.0 * (sg * sg * dt * dt * n + su * su);
     }
-    res.noise_floor = std::sqrt(s2 / static_cast<double>(motions)) / kDeg;
+    res.noise_floor = std::sqrt(s2 / static_cast<double>(motions)) / math::kRadPerDeg;
   }
   return res;
 }
@@ -348,8 +347,8 @@ GyroCalResult calibrate_gyroscope_turntable(std::span<const Eigen::Vector3d> gyr
   GyroCalResult res;
   res.calibration = sensor::AxisCalibration(sb.leftCols<3>(), sb.col(3));
   for (Eigen::Index i = 0; i < n; ++i) {
-    res.residual_before.push_back((mraw.col(i) - w.col(i).head<3>()).norm() / kDeg);
-    res.residual_after.push_back((mraw.col(i) - sb * w.col(i)).norm() / kDeg);
+    res.residual_before.push_back((mraw.col(i) - w.col(i).head<3>()).norm() / math::kRadPerDeg);
+    res.residual_after.push_back((mraw.col(i) - sb * w.col(i)).norm() / math::kRadPerDeg);
   }
   res.rms_before = rms(res.residual_before);
   res.rms_after = rms(res.residual_after);
@@ -361,7 +360,7 @@ GyroCalResult calibrate_gyroscope_turntable(std::span<const Eigen::Vector3d> gyr
     const double sg = interval_noise(gyr, spans[i]);
     floor2 += 3.0 * sg * sg / static_cast<double>(spans[i].size());
   }
-  res.noise_floor = std::sqrt(floor2 / static_cast<double>(spans.size())) / kDeg;
+  res.noise_floor = std::sqrt(floor2 / static_cast<double>(spans.size())) / math::kRadPerDeg;
   if (n > 4) {
     std::vector<double> held;
     for (Eigen::Index h = 0; h < n; ++h) {
@@ -374,14 +373,14 @@ GyroCalResult calibrate_gyroscope_turntable(std::span<const Eigen::Vector3d> gyr
       const Eigen::Matrix4d a = wh * wh.transpose();
       if (Eigen::JacobiSVD<Eigen::Matrix4d>(a).singularValues()[3] < 1e-10 * a.norm()) continue;
       const Eigen::Matrix<double, 3, 4> sbh = mh * wh.transpose() * a.inverse();
-      held.push_back((mraw.col(h) - sbh * w.col(h)).norm() / kDeg);
+      held.push_back((mraw.col(h) - sbh * w.col(h)).norm() / math::kRadPerDeg);
     }
     res.rms_heldout = rms(held);
   }
   if (n > 4) {
     // Bias sigma from the residual scatter through (W W^T)^-1.
     double ss = 0;
-    for (double e : res.residual_after) ss += (e * kDeg) * (e * kDeg);
+    for (double e : res.residual_after) ss += (e * math::kRadPerDeg) * (e * math::kRadPerDeg);
     const double s2 = ss / (3.0 * static_cast<double>(n - 4));
     res.bias_sigma = Eigen::Vector3d::Constant(std::sqrt(s2 * wwt.inverse()(3, 3)));
   }
@@ -417,7 +416,7 @@ std::vector<TurntableStep> read_turntable_json(const std::string& path) {
       const auto& v = s.at("rate_dps")[static_cast<std::size_t>(k)];
       if (!v.is_number())
         throw std::runtime_error(fmt::format("{}.rate_dps[{}]': expected a number", where, k));
-      t.rate[k] = v.get<double>() * kDeg;
+      t.rate[k] = v.get<double>() * math::kRadPerDeg;
     }
     steps.push_back(t);
   }

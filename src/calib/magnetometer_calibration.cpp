@@ -11,11 +11,10 @@
 
 #include "mimu/calib/inertial_calibration.hpp"
 #include "mimu/math/quaternion.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::calib {
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 using Eigen::Matrix3d;
 using Eigen::Vector3d;
 using Eigen::Vector4d;
@@ -48,7 +47,7 @@ double median_of(std::vector<double> v) {
 }
 
 double rotation_angle_deg(const Matrix3d& r) {
-  return std::acos(std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0)) / kDeg;
+  return std::acos(std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0)) / math::kRadPerDeg;
 }
 
 /// At most `limit` evenly spaced points of v.
@@ -74,7 +73,7 @@ DipFit fit_dip(const std::vector<Vector3d>& ups, const std::vector<Vector3d>& fi
   for (int i = 0; i < n; ++i) {
     const auto u = static_cast<std::size_t>(i);
     sin_dip0 -= ups[u].dot(fields[u]);
-    before.push_back(-std::asin(std::clamp(ups[u].dot(fields[u]), -1.0, 1.0)) / kDeg);
+    before.push_back(-std::asin(std::clamp(ups[u].dot(fields[u]), -1.0, 1.0)) / math::kRadPerDeg);
   }
   sin_dip0 /= n;
   auto g = [&](const Eigen::VectorXd& x, Eigen::VectorXd& res) {
@@ -94,7 +93,8 @@ DipFit fit_dip(const std::vector<Vector3d>& ups, const std::vector<Vector3d>& fi
   f.rcond = al.rcond;
   for (int i = 0; i < n; ++i) {
     const auto u = static_cast<std::size_t>(i);
-    f.dips.push_back(-std::asin(std::clamp(ups[u].dot(f.r * fields[u]), -1.0, 1.0)) / kDeg);
+    f.dips.push_back(-std::asin(std::clamp(ups[u].dot(f.r * fields[u]), -1.0, 1.0)) /
+                     math::kRadPerDeg);
   }
   f.dip_deg = mean_of(f.dips);
   f.std_before_deg = stddev(before);
@@ -145,7 +145,7 @@ GyroCheck gyro_check(const std::vector<Vector3d>& w, const std::vector<std::size
       math::quat_from_rotation_vector<double>(Vector3d(r.x.head<3>())));
   c.bias = r.x.tail<3>();
   // |a - b| of unit vectors is the angle (small).
-  c.residual_deg = std::sqrt(2.0 * r.cost / static_cast<double>(pairs.size())) / kDeg;
+  c.residual_deg = std::sqrt(2.0 * r.cost / static_cast<double>(pairs.size())) / math::kRadPerDeg;
   c.ok = true;
   return c;
 }

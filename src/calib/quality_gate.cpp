@@ -1,4 +1,5 @@
 #include "mimu/calib/quality_gate.hpp"
+#include "mimu/math/units.hpp"
 
 #include <fmt/format.h>
 
@@ -9,8 +10,6 @@
 
 namespace mimu::calib {
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 const char* const kAxis[3] = {"x", "y", "z"};
 
 void check(GateResult& g, bool ok, std::string line) {
@@ -89,7 +88,8 @@ GateResult gate_gyroscope(const GyroCalResult& r, const SensorClass& c) {
   const Eigen::Vector3d b = r.calibration.bias();
   check(g, b.cwiseAbs().maxCoeff() <= c.gyr_bias_rad_s,
         fmt::format("gyroscope bias [{:.3f}, {:.3f}, {:.3f}] deg/s, class limit {:.0f} ({})",
-                    b[0] / kDeg, b[1] / kDeg, b[2] / kDeg, c.gyr_bias_rad_s / kDeg, c.name));
+                    b[0] / math::kRadPerDeg, b[1] / math::kRadPerDeg, b[2] / math::kRadPerDeg,
+                    c.gyr_bias_rad_s / math::kRadPerDeg, c.name));
   if (!r.bias_only) {
     scale_checks(g, r.calibration.scale_misalignment(), c.gyr_scale, c.gyr_cross, "gyroscope");
     if (r.rms_heldout > 0) {

@@ -12,13 +12,13 @@
 #include <tuple>
 
 #include "mimu/math/quaternion.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::exp {
 namespace {
 
 using Eigen::Vector3d;
 using Eigen::Vector4d;
-constexpr double kDeg = M_PI / 180.0;
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 Vector4d qmul(const Vector4d& a, const Vector4d& b) {
@@ -290,7 +290,7 @@ sim::OpticalTrack drop_glitch_frames(const sim::OpticalTrack& track, double glit
     if (static_cast<double>(tb - ta) > max_gap) return kNan;
     const double u = static_cast<double>(track.time_ns[k] - ta) /
                      static_cast<double>(std::max<std::int64_t>(tb - ta, 1));
-    return math::quat_angle_between<double>(slerp(a, b, u), q) / kDeg;
+    return math::quat_angle_between<double>(slerp(a, b, u), q) / math::kRadPerDeg;
   };
   for (std::size_t k = 0; k < size; ++k) {
     if (!track.quat[k].allFinite()) continue;
@@ -356,7 +356,7 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
   std::vector<std::pair<Vector3d, Vector3d>> pairs;
   Vector3d ws;
   for (std::size_t j = 0; j < o.mid_t.size(); ++j) {
-    if (o.mid_norm[j] < opt.min_rate_dps * kDeg) continue;
+    if (o.mid_norm[j] < opt.min_rate_dps * math::kRadPerDeg) continue;
     if (!imu.gyr_at(o.mid_t[j] - off, ws)) continue;
     h += o.mid_w[j] * ws.transpose();
     pairs.emplace_back(o.mid_w[j], ws);
@@ -383,7 +383,8 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
       std::nth_element(sorted.begin(),
                        sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
                        sorted.end());
-      const double cut = opt.trim_factor * sorted[sorted.size() / 2] + opt.trim_floor_dps * kDeg;
+      const double cut =
+          opt.trim_factor * sorted[sorted.size() / 2] + opt.trim_floor_dps * math::kRadPerDeg;
       std::vector<std::pair<Vector3d, Vector3d>> kept;
       Eigen::Matrix3d hk = Eigen::Matrix3d::Zero();
       for (std::size_t i = 0; i < pairs.size(); ++i)
@@ -403,7 +404,7 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
     res2 += (w - rx * wm).squaredNorm();
     w2 += w.squaredNorm();
   }
-  r.rate_residual_dps = std::sqrt(res2 / static_cast<double>(pairs.size())) / kDeg;
+  r.rate_residual_dps = std::sqrt(res2 / static_cast<double>(pairs.size())) / math::kRadPerDeg;
   r.relative_residual = w2 > 0 ? std::sqrt(res2 / w2) : 0.0;
   r.rate_samples = pairs.size();
 
@@ -418,7 +419,7 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
   };
   std::vector<double> acc_norms;
   for (std::size_t i = 0; i < imu.t.size(); ++i)
-    if (imu.rate_smooth[i] < opt.rest_rate_dps * kDeg && imu.acc[i].allFinite())
+    if (imu.rate_smooth[i] < opt.rest_rate_dps * math::kRadPerDeg && imu.acc[i].allFinite())
       acc_norms.push_back(imu.acc[i].norm());
   if (acc_norms.size() < 10)
     throw std::invalid_argument(fmt::format("{}: no rest (|w| < {} deg/s) to take 'up' from",
@@ -431,7 +432,8 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
   Vector3d up = Vector3d::Zero();
   Vector4d q_os;
   for (std::size_t i = 0; i < imu.t.size(); ++i) {
-    if (imu.rate_smooth[i] >= opt.rest_rate_dps * kDeg || !imu.acc[i].allFinite()) continue;
+    if (imu.rate_smooth[i] >= opt.rest_rate_dps * math::kRadPerDeg || !imu.acc[i].allFinite())
+      continue;
     if (std::abs(imu.acc[i].norm() - g) > 0.02 * g || !q_os_at(i, q_os)) continue;
     up += math::rotate<double>(q_os, Vector3d(imu.acc[i].normalized()));
     ++r.rest_samples;
@@ -447,7 +449,7 @@ AlignResult estimate_alignment(const io::Recording& rec, const sim::OpticalTrack
     std::vector<std::size_t> idx;
     std::vector<double> norms;
     for (std::size_t i = 0; i < imu.t.size(); ++i) {
-      const bool rest = imu.rate_smooth[i] < opt.rest_rate_dps * kDeg;
+      const bool rest = imu.rate_smooth[i] < opt.rest_rate_dps * math::kRadPerDeg;
       if (!rest && initial_only) break;
       if (!rest || !imu.mag[i].allFinite()) continue;
       idx.push_back(i);
