@@ -14,7 +14,13 @@ foreach(src ${MIMU_TEST_SOURCES})
     MIMU_BROAD_DIR="${MIMU_BROAD_DIR}"
     MIMU_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MIMU_CLI_PATH="$<TARGET_FILE:mimu_cli>")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  # The attack tests (tests/security_*_test.cpp) run a real `mimu hub`.
+  if(name MATCHES "^security_")
+    add_dependencies(${name} mimu_cli)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS security)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  endif()
 endforeach()
 
 # The firmware test runs the cross-built node under QEMU and the same filters

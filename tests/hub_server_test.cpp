@@ -442,34 +442,39 @@ TEST(HubServer, PluginsLoadByNameStreamDerivedValuesAndAFailingOneIsUnloaded) {
 TEST(HubServer, TheWebApiSharesThePort) {
   Hub h(test_hub(2));
   h.start();
-  std::string r = http_exchange(h.port(), "GET /api/status HTTP/1.1\r\nHost: x\r\n\r\n");
+  std::string r = http_exchange(h.port(), "GET /api/status HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 200", 0), 0u) << r.substr(0, 200);
   const json st = json::parse(r.substr(r.find("\r\n\r\n") + 4));
   EXPECT_EQ(st["nodes"].size(), 2u);
-  r = http_exchange(h.port(), "POST /api/stop HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n\r\n");
+  r = http_exchange(h.port(),
+                    "POST /api/stop HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 0\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 401", 0), 0u) << r.substr(0, 200);
-  r = http_exchange(h.port(), "POST /api/stop HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
-                                  kToken + "\r\nContent-Length: 0\r\n\r\n");
+  r = http_exchange(
+      h.port(), "POST /api/stop HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer " + kToken +
+                    "\r\nContent-Length: 0\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 200", 0), 0u) << r.substr(0, 200);
   EXPECT_FALSE(h.pipeline().status().running);
   const std::string body = R"({"rate":500})";
-  r = http_exchange(h.port(), "PUT /api/config HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
-                                  kToken + "\r\nContent-Length: " + std::to_string(body.size()) +
-                                  "\r\n\r\n" + body);
+  r = http_exchange(
+      h.port(), "PUT /api/config HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer " + kToken +
+                    "\r\nContent-Type: application/json\r\nContent-Length: " +
+                    std::to_string(body.size()) + "\r\n\r\n" + body);
   EXPECT_EQ(r.rfind("HTTP/1.1 200", 0), 0u) << r;
-  r = http_exchange(h.port(), "POST /api/start HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
-                                  kToken + "\r\nContent-Length: 0\r\n\r\n");
+  r = http_exchange(
+      h.port(), "POST /api/start HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer " + kToken +
+                    "\r\nContent-Length: 0\r\n\r\n");
   EXPECT_TRUE(h.pipeline().status().running);
   std::this_thread::sleep_for(50ms);
   EXPECT_EQ(h.pipeline().status().rate_hz, 500.0);
-  r = http_exchange(h.port(), "GET /api/stream?hz=50 HTTP/1.1\r\nHost: x\r\n\r\n", 500);
+  r = http_exchange(h.port(), "GET /api/stream?hz=50 HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", 500);
   EXPECT_NE(r.find("text/event-stream"), std::string::npos);
   EXPECT_NE(r.find("data: {"), std::string::npos);
   EXPECT_NE(r.find("\"imu\":[["), std::string::npos);  // calibrated gyro/accel/mag per node
   EXPECT_NE(r.find("\"flags\":["), std::string::npos);
-  r = http_exchange(h.port(), "GET /nothing HTTP/1.1\r\nHost: x\r\n\r\n");
+  r = http_exchange(h.port(), "GET /nothing HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 404", 0), 0u);
-  r = http_exchange(h.port(), "GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 999999999\r\n\r\n");
+  r = http_exchange(h.port(),
+                    "GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 999999999\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 400", 0), 0u) << r.substr(0, 100);
   r = http_exchange(h.port(), "GET \x01\x02 garbage\r\n\r\n");
   EXPECT_EQ(r.rfind("HTTP/1.1 400", 0), 0u) << r.substr(0, 100);

@@ -54,6 +54,9 @@ struct HubArgs {
   std::uint64_t seed = 1;
   double sim_loop = 20;
   std::size_t queue = 256;
+  std::size_t max_connections = 256;
+  double idle_timeout = 60;
+  std::vector<std::string> allow_hosts;
   int realtime = 0;
   std::string mqtt;  // broker HOST:PORT to publish orientations to
   std::string hub_id = "hub";
@@ -125,6 +128,13 @@ struct Watcher {
 };
 
 int run_hub(const HubArgs& a) {
+  // Before anything is opened: SIGINT, SIGTERM and SIGHUP (a closed
+  // terminal) all stop the hub the same way, flushing and closing the
+  // recording; a peer that vanishes mid-write is an error, not a SIGPIPE.
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  std::signal(SIGHUP, on_signal);
+  std::signal(SIGPIPE, SIG_IGN);
   hub::HubOptions o;
   o.plugin_service = hub::plugin_host_service;
   o.sink_factory = hub::hdf5_or_csv_sink_factory();
@@ -145,6 +155,11 @@ int run_hub(const HubArgs& a) {
   if (a.port < 0 || a.port > 65535) throw std::invalid_argument("--port: 0 to 65535");
   o.server.port = static_cast<std::uint16_t>(a.port);
   o.server.client_queue_frames = a.queue;
+  if (a.max_connections < 1) throw std::invalid_argument("--max-connections: at least 1");
+  o.server.max_connections = a.max_connections;
+  if (!(a.idle_timeout >= 0)) throw std::invalid_argument("--idle-timeout: seconds, 0 or more");
+  o.server.idle_timeout_s = a.idle_timeout;
+  o.server.allowed_hosts = a.allow_hosts;
   o.server.web_dir = a.web_dir;
   // Without --web-dir: the page the build bundled (web/, docs/web.md), if any.
   if (a.web_dir.empty() && std::filesystem::is_regular_file(MIMU_DEFAULT_WEB_DIR "/index.html"))
@@ -196,13 +211,17 @@ int run_hub(const HubArgs& a) {
   fmt::print("mimu hub: {} nodes ({}), {:.0f} Hz, filter {}, listening on {}:{}\n", nodes.size(),
              o.source, h.pipeline().status().rate_hz, a.filter, a.address, h.port());
   fmt::print("token: {}{}\n", h.token(), a.token_file.empty() ? " (generated)" : " (from file)");
+  if (!o.server.web_dir.empty())
+    // The token after '#': browsers never send the fragment, and the page
+    // removes it from the address bar at once.
+    fmt::print("web page: http://{}:{}/#token={}\n",
+               a.address == "0.0.0.0" || a.address == "::" ? "127.0.0.1" : a.address, h.port(),
+               h.token());
   if (!a.record.empty()) fmt::print("recording to {}\n", a.record);
   if (!publishing.empty()) fmt::print("{}\n", publishing);
 
   std::fflush(stdout);
 
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
   std::atomic<bool> watch_stop{false};
   Watcher watcher;
   std::thread watch_thread;
@@ -274,7 +293,8 @@ void add_hub_command(CLI::App& app) {
   cmd->add_option("--token-file", a->token_file, "Read the access token from this file");
   cmd->add_option("--plugin-dir", a->plugin_dirs,
                   "Folders plugins may be loaded from (default: the build's plugins folder)");
-  cmd->add_option("--record", a->record, "Record every frame to this file from the start (.csv)");
+  cmd->add_option("--record", a->record,
+                  "Record every frame to this file from the start (.hdf5 or .csv)");
   cmd->add_option("--mqtt", a->mqtt, "Publish orientations to this MQTT broker (HOST:PORT)");
   cmd->add_option("--hub-id", a->hub_id, "This hub's id in the broker's topics")
       ->capture_default_str();
@@ -300,6 +320,15 @@ void add_hub_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--client-queue", a->queue, "Frames queued per client before its oldest go")
       ->capture_default_str();
+  cmd->add_option("--max-connections", a->max_connections,
+                  "Open connections of every kind (protocol, HTTP, SSE) together")
+      ->capture_default_str();
+  cmd->add_option("--idle-timeout", a->idle_timeout,
+                  "Seconds after which a connection that neither asks nor subscribes is closed "
+                  "(0: never)")
+      ->capture_default_str();
+  cmd->add_option("--allow-host", a->allow_hosts,
+                  "A Host name the Web API answers besides 127.0.0.1 and localhost (repeatable)");
 
 #ifdef MIMU_HAVE_BENCH
   auto lat = std::make_shared<bench::HubLatencyOptions>();

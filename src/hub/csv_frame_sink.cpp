@@ -1,5 +1,7 @@
 #include "mimu/hub/csv_frame_sink.hpp"
 
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstring>
 #include <stdexcept>
@@ -60,14 +62,18 @@ void CsvFrameSink::write(const Frame& f) {
 }
 
 void CsvFrameSink::flush() {
-  if (file_ && std::fflush(file_) != 0) throw std::runtime_error(error_for(path_, "flush failed"));
+  if (!file_) return;
+  if (std::fflush(file_) != 0) throw std::runtime_error(error_for(path_, "flush failed"));
+  // To the disk: a crash or a power loss costs at most one flush interval.
+  if (::fsync(fileno(file_)) != 0) throw std::runtime_error(error_for(path_, "fsync failed"));
 }
 
 void CsvFrameSink::close() {
   if (!file_) return;
+  const bool synced = std::fflush(file_) == 0 && ::fsync(fileno(file_)) == 0;
   const int rc = std::fclose(file_);
   file_ = nullptr;
-  if (rc != 0) throw std::runtime_error(error_for(path_, "close failed"));
+  if (rc != 0 || !synced) throw std::runtime_error(error_for(path_, "close failed"));
 }
 
 }  // namespace mimu::hub

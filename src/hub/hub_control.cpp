@@ -1,5 +1,11 @@
 #include "mimu/hub/hub_control.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <stdexcept>
 
 #include "mimu/fusion/registry.hpp"
@@ -31,11 +37,30 @@ std::string record_name(const json& body) {
   const json& f = field(body, "file");
   if (!f.is_string()) throw std::invalid_argument("field 'file' must be a string");
   const std::string s = f.get<std::string>();
-  if (s.empty() || s.size() > 128 || s.find('/') != std::string::npos ||
+  const bool control_char = std::any_of(s.begin(), s.end(), [](char c) {
+    const auto u = static_cast<unsigned char>(c);
+    return u < 0x20 || u == 0x7f;  // NUL would cut the name the system sees
+  });
+  if (s.empty() || s.size() > 128 || control_char || s.find('/') != std::string::npos ||
       s.find('\\') != std::string::npos || s.find("..") != std::string::npos || s[0] == '.')
     throw std::invalid_argument(
-        "field 'file': a plain file name, created in the hub's recording folder");
+        "field 'file': a plain file name (no control characters), created in the hub's "
+        "recording folder");
   return s;
+}
+
+// Creates `path` for a client's recording: it must not exist yet (no
+// overwriting) and must not be a symlink (O_EXCL refuses both, even a
+// dangling link). The sink then opens this empty file.
+void create_exclusive(const std::filesystem::path& path) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    if (errno == EEXIST)
+      throw std::runtime_error("field 'file': '" + path.filename().string() +
+                               "' exists already; a recording never overwrites a file");
+    throw std::runtime_error(path.string() + ": cannot create: " + std::strerror(errno));
+  }
+  ::close(fd);
 }
 
 json calibration_to_json(const sensor::NodeCalibration& c) {
@@ -128,7 +153,7 @@ json HubControl::dispatch(const proto::Request& r) {
     const json& hz = field(b, "rate");
     if (!hz.is_number()) throw std::invalid_argument("field 'rate' must be a number (Hz)");
     pipeline_.set_rate(hz.get<double>());
-    return {{"rate", hz}};
+    return {{"rate", hz}, {"applied", wait_applied()}};
   }
   if (r.op == "set_filter") {
     const json& f = field(b, "filter");
@@ -136,7 +161,7 @@ json HubControl::dispatch(const proto::Request& r) {
     json params = b.value("params", json::object());
     if (!params.is_object()) throw std::invalid_argument("field 'params' must be an object");
     pipeline_.set_filter(f.get<std::string>(), params);
-    return {{"filter", f}};
+    return {{"filter", f}, {"applied", wait_applied()}};
   }
   if (r.op == "get_calibration") {
     const std::size_t n = node_index(b, pipeline_.nodes().size());
@@ -149,7 +174,21 @@ json HubControl::dispatch(const proto::Request& r) {
     pipeline_.set_calibration(n, calibration_from_json(c));
     return {{"node", n}};
   }
-  if (r.op == "record_start") return start_recording(opt_.record_dir / record_name(b));
+  if (r.op == "record_start") {
+    const std::filesystem::path path = opt_.record_dir / record_name(b);
+    {
+      std::lock_guard lock(record_mutex_);
+      if (recording_) throw std::runtime_error("already recording to " + record_path_.string());
+    }
+    create_exclusive(path);
+    try {
+      return start_recording(path);
+    } catch (...) {
+      std::error_code ec;
+      std::filesystem::remove(path, ec);  // the empty file this request created
+      throw;
+    }
+  }
   if (r.op == "record_stop") return stop_recording();
   if (r.op.rfind("plugin_", 0) == 0) {
     if (!plugins_) throw std::runtime_error("this hub runs no plugins");
@@ -170,6 +209,16 @@ json HubControl::dispatch(const proto::Request& r) {
   }
   // subscribe / unsubscribe belong to a connection; the server answers them.
   throw std::invalid_argument("'" + r.op + "' is not a request of this channel");
+}
+
+// A change is applied at the start of the next tick: the reply waits for
+// the second tick from now (the current one may have started before the
+// change), so that a `status` right after it shows the new values. A
+// stopped hub applies it when it starts again ("applied": false).
+bool HubControl::wait_applied() {
+  const PipelineStatus s = pipeline_.status();
+  if (!s.running || s.ended) return false;
+  return pipeline_.wait_for_ticks(s.ticks + 2, std::chrono::milliseconds(250));
 }
 
 json HubControl::start_recording(const std::filesystem::path& path) {

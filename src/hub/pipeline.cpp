@@ -264,72 +264,96 @@ void Pipeline::run() {
   std::vector<std::string> failures;
   std::vector<std::shared_ptr<FrameConsumer>> consumers;
   while (!stop_) {
-    if (!running_) {
-      std::unique_lock lock(run_mutex_);
-      run_cv_.wait(lock, [&] { return running_.load() || stop_.load(); });
-      deadline = clock::now();
-      continue;
-    }
-    if (has_pending_) apply_pending();
-    const double rate = source_->rate();
-    const auto now_tp = clock::now();
-    const double lag_ns = static_cast<double>(
-        std::chrono::duration_cast<std::chrono::nanoseconds>(now_tp - deadline).count());
+    // Whatever a tick throws (a source, a filter, a consumer, no memory) is
+    // reported in the status and the next tick runs: the thread must not end
+    // the process, which would lose every client's and the recording's data.
+    try {
+      if (!running_) {
+        std::unique_lock lock(run_mutex_);
+        run_cv_.wait(lock, [&] { return running_.load() || stop_.load(); });
+        deadline = clock::now();
+        continue;
+      }
+      if (has_pending_) apply_pending();
+      const double rate = source_->rate();
+      const auto now_tp = clock::now();
+      const double lag_ns = static_cast<double>(
+          std::chrono::duration_cast<std::chrono::nanoseconds>(now_tp - deadline).count());
 
-    auto frame = std::make_shared<Frame>();
-    frame->tick = tick;
-    frame->time_ns = hub_now_ns();
-    frame->rate_hz = rate;
-    if (!source_->read_tick(tick, raw)) {
-      std::lock_guard lock(status_mutex_);
-      status_.ended = true;
-      status_.running = false;
-      status_cv_.notify_all();
-      break;
-    }
-    process_tick(*frame, raw);
-
-    std::shared_ptr<FrameStage> stage;
-    {
-      std::lock_guard lock(consumers_mutex_);
-      stage = stage_;
-      consumers = consumers_;
-    }
-    auto derived = std::make_shared<std::vector<ChannelValue>>();
-    if (stage) {
-      failures.clear();
-      stage->process(*frame, *derived, failures);
-      if (!failures.empty()) {
+      auto frame = std::make_shared<Frame>();
+      frame->tick = tick;
+      frame->time_ns = hub_now_ns();
+      frame->rate_hz = rate;
+      if (!source_->read_tick(tick, raw)) {
         std::lock_guard lock(status_mutex_);
-        for (auto& f : failures) status_.stage_failures.push_back(f);
+        status_.ended = true;
+        status_.running = false;
+        status_cv_.notify_all();
+        break;
+      }
+      process_tick(*frame, raw);
+
+      std::shared_ptr<FrameStage> stage;
+      {
+        std::lock_guard lock(consumers_mutex_);
+        stage = stage_;
+        consumers = consumers_;
+      }
+      auto derived = std::make_shared<std::vector<ChannelValue>>();
+      if (stage) {
+        failures.clear();
+        stage->process(*frame, *derived, failures);
+        if (!failures.empty()) {
+          std::lock_guard lock(status_mutex_);
+          for (auto& f : failures) status_.stage_failures.push_back(f);
+          while (status_.stage_failures.size() > kMaxStageFailures)
+            status_.stage_failures.erase(status_.stage_failures.begin());
+        }
+      }
+      last_frame_ = frame;
+      const FrameEvent ev{frame, derived};
+      for (const auto& c : consumers) {
+        try {
+          c->offer(ev);
+        } catch (const std::exception& e) {
+          std::lock_guard lock(status_mutex_);
+          status_.stage_failures.push_back(std::string("a frame consumer threw: ") + e.what());
+          while (status_.stage_failures.size() > kMaxStageFailures)
+            status_.stage_failures.erase(status_.stage_failures.begin());
+        }
+      }
+      consumers.clear();
+
+      const double period_ns = 1e9 / rate;
+      const double work_ns = static_cast<double>(
+          std::chrono::duration_cast<std::chrono::nanoseconds>(clock::now() - now_tp).count());
+      {
+        std::lock_guard lock(status_mutex_);
+        status_.ticks = ++tick;
+        status_.rate_hz = rate;
+        work_ns_sum_ += work_ns;
+        if (lag_ns > period_ns) ++status_.late_ticks;
+        status_.max_lag_ms = std::max(status_.max_lag_ms, lag_ns * 1e-6);
+      }
+      status_cv_.notify_all();
+
+      if (opt_.speed > 0) {
+        deadline += std::chrono::nanoseconds(static_cast<std::int64_t>(period_ns / opt_.speed));
+        // More than a second behind (the machine stalled): catch up from now
+        // rather than run a second of ticks back to back.
+        if (clock::now() - deadline > std::chrono::seconds(1)) deadline = clock::now();
+        std::this_thread::sleep_until(deadline);
+      }
+    } catch (const std::exception& e) {
+      consumers.clear();
+      {
+        std::lock_guard lock(status_mutex_);
+        status_.stage_failures.push_back(std::string("pipeline tick failed: ") + e.what());
         while (status_.stage_failures.size() > kMaxStageFailures)
           status_.stage_failures.erase(status_.stage_failures.begin());
       }
-    }
-    last_frame_ = frame;
-    const FrameEvent ev{frame, derived};
-    for (const auto& c : consumers) c->offer(ev);
-    consumers.clear();
-
-    const double period_ns = 1e9 / rate;
-    const double work_ns = static_cast<double>(
-        std::chrono::duration_cast<std::chrono::nanoseconds>(clock::now() - now_tp).count());
-    {
-      std::lock_guard lock(status_mutex_);
-      status_.ticks = ++tick;
-      status_.rate_hz = rate;
-      work_ns_sum_ += work_ns;
-      if (lag_ns > period_ns) ++status_.late_ticks;
-      status_.max_lag_ms = std::max(status_.max_lag_ms, lag_ns * 1e-6);
-    }
-    status_cv_.notify_all();
-
-    if (opt_.speed > 0) {
-      deadline += std::chrono::nanoseconds(static_cast<std::int64_t>(period_ns / opt_.speed));
-      // More than a second behind (the machine stalled): catch up from now
-      // rather than run a second of ticks back to back.
-      if (clock::now() - deadline > std::chrono::seconds(1)) deadline = clock::now();
-      std::this_thread::sleep_until(deadline);
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      deadline = clock::now();
     }
   }
 }

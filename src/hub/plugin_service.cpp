@@ -2,12 +2,14 @@
 
 #include <stdexcept>
 
+#include "mimu/hub/protocol.hpp"
+
 namespace mimu::hub {
 
 void check_plugin_name(const std::string& name) {
   if (name.empty() || name.size() > 64 || name.find('/') != std::string::npos ||
       name.find('\\') != std::string::npos || name.find("..") != std::string::npos)
-    throw std::runtime_error("plugin name '" + name.substr(0, 64) +
+    throw std::runtime_error("plugin name '" + proto::safe_text(name, 64) +
                              "' refused: a plugin is named, never given by path");
 }
 
@@ -33,7 +35,8 @@ nlohmann::json BuiltinPlugins::load(const std::string& name, const nlohmann::jso
 void BuiltinPlugins::unload(const std::string& id) {
   std::lock_guard lock(mutex_);
   const auto n = std::erase_if(instances_, [&](const Instance& i) { return i.id == id; });
-  if (n == 0) throw std::runtime_error("no loaded plugin with id '" + id.substr(0, 64) + "'");
+  if (n == 0)
+    throw std::runtime_error("no loaded plugin with id '" + proto::safe_text(id, 64) + "'");
 }
 
 nlohmann::json BuiltinPlugins::list() const {

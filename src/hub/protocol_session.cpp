@@ -26,8 +26,12 @@ class ProtocolSession : public FrameConsumer,
                         public Closable,
                         public std::enable_shared_from_this<ProtocolSession> {
  public:
-  ProtocolSession(Server::Impl& srv, tcp::socket s, std::string prefix)
-      : srv_(srv), socket_(std::move(s)), timer_(srv.io), in_(std::move(prefix)) {}
+  ProtocolSession(Server::Impl& srv, tcp::socket s, std::string prefix, ConnectionSlot slot)
+      : srv_(srv),
+        socket_(std::move(s)),
+        timer_(srv.io),
+        in_(std::move(prefix)),
+        slot_(std::move(slot)) {}
 
   void start() {
     srv_.track(shared_from_this());
@@ -35,8 +39,10 @@ class ProtocolSession : public FrameConsumer,
     counted_ = true;
     if (srv_.clients > srv_.opt.max_clients) return fail("too many clients connected");
     arm_timer(srv_.opt.hello_timeout_s);
-    process_input();
-    if (!closing_) read();
+    guarded([&] {
+      process_input();
+      if (!closing_ && !paused_) read();
+    });
   }
 
   void offer(const FrameEvent& ev) override {
@@ -76,6 +82,7 @@ class ProtocolSession : public FrameConsumer,
     socket_.close(ec);
     if (counted_) --srv_.clients;
     counted_ = false;
+    slot_.reset();
   }
 
  private:
@@ -91,18 +98,45 @@ class ProtocolSession : public FrameConsumer,
     });
   }
 
+  // Runs one step of the session; whatever it throws (a bug, or memory
+  // running out) ends this connection only, never the hub.
+  template <class F>
+  void guarded(F&& f) {
+    try {
+      f();
+    } catch (const std::exception& e) {
+      server_log("protocol session: " + std::string(e.what()) + "; connection closed");
+      ++srv_.protocol_errors;
+      close_now();
+    } catch (...) {
+      server_log("protocol session: unknown exception; connection closed");
+      ++srv_.protocol_errors;
+      close_now();
+    }
+  }
+
   void read() {
     socket_.async_read_some(asio::buffer(rbuf_), [self = shared_from_this()](
                                                      boost::system::error_code ec, std::size_t n) {
       if (ec || self->closed_) return self->close_now();
-      self->in_.append(self->rbuf_.data(), n);
-      self->process_input();
-      if (!self->closing_) self->read();
+      self->guarded([&] {
+        self->in_.append(self->rbuf_.data(), n);
+        self->process_input();
+        if (!self->closing_ && !self->paused_) self->read();
+      });
     });
   }
 
+  // Replies this connection has not taken yet. Past the cap its input is no
+  // longer read (TCP then holds the sender back) until it reads its replies.
+  std::size_t unsent() const { return ctrl_out_.size() + (writing_ ? wbuf_.size() : 0); }
+
   void process_input() {
     while (!closing_) {
+      if (unsent() > srv_.opt.max_unsent_bytes) {
+        paused_ = true;
+        return;
+      }
       proto::DecodeResult r = proto::decode_message(in_, proto::kMaxClientMessage);
       if (r.status == proto::DecodeResult::Status::kNeedMore) return;
       if (r.status == proto::DecodeResult::Status::kError) return fail(r.error);
@@ -129,14 +163,14 @@ class ProtocolSession : public FrameConsumer,
         authorized_ = true;
       }
       hello_done_ = true;
-      timer_.cancel();
+      arm_idle_timer();
       json reply = {{"protocol", proto::kProtocolName},
                     {"version", proto::kVersion},
                     {"hub", "mimu 0.1.0"},
                     {"authorized", authorized_},
                     {"max_message", proto::kMaxClientMessage},
                     {"nodes", srv_.control.nodes_json()}};
-      send(proto::MsgType::kHello, reply.dump());
+      send(proto::MsgType::kHello, proto::dump_json(reply));
       srv_.pipeline.add_consumer(shared_from_this());
       registered_ = true;
       return;
@@ -163,7 +197,23 @@ class ProtocolSession : public FrameConsumer,
     } else {
       reply = srv_.control.handle(req, authorized_);
     }
-    send(proto::MsgType::kReply, reply.dump());
+    send(proto::MsgType::kReply, proto::dump_json(reply));
+    arm_idle_timer();
+  }
+
+  // After the hello a connection that neither asks nor subscribes for
+  // idle_timeout_s is closed, so that idle connections cannot hold every slot.
+  void arm_idle_timer() {
+    if (closing_) return;
+    bool subscribed = false;
+    {
+      std::lock_guard lock(mu_);
+      subscribed = !subs_.empty();
+    }
+    if (subscribed || srv_.opt.idle_timeout_s <= 0)
+      timer_.cancel();
+    else
+      arm_timer(srv_.opt.idle_timeout_s);
   }
 
   json subscribe(const json& b) {
@@ -177,7 +227,7 @@ class ProtocolSession : public FrameConsumer,
     } else if (auto k = proto::stream_from_name(name)) {
       s.stream = static_cast<std::uint8_t>(*k);
     } else {
-      throw std::invalid_argument("field 'stream': unknown stream '" + name.substr(0, 32) +
+      throw std::invalid_argument("field 'stream': unknown stream '" + proto::safe_text(name, 32) +
                                   "' (raw, calibrated, orientation, derived)");
     }
     const std::size_t count = srv_.pipeline.nodes().size();
@@ -227,7 +277,8 @@ class ProtocolSession : public FrameConsumer,
     if (closing_) return;
     closing_ = true;
     ++srv_.protocol_errors;
-    proto::append_message(ctrl_out_, proto::MsgType::kError, json{{"error", why}}.dump());
+    proto::append_message(ctrl_out_, proto::MsgType::kError,
+                          proto::dump_json(json{{"error", proto::safe_text(why, 512)}}));
     arm_timer(2.0);  // a client that does not read its error is closed anyway
     pump();
   }
@@ -252,7 +303,7 @@ class ProtocolSession : public FrameConsumer,
                             {"tick", p.ev.frame->tick},
                             {"time_ns", p.ev.frame->time_ns},
                             {"values", values}};
-          proto::append_message(wbuf_, proto::MsgType::kDerived, msg.dump());
+          proto::append_message(wbuf_, proto::MsgType::kDerived, proto::dump_json(msg));
         } else {
           proto::append_data(wbuf_, *p.ev.frame, static_cast<proto::Stream>(s->stream), s->nodes,
                              id, dropped);
@@ -261,6 +312,10 @@ class ProtocolSession : public FrameConsumer,
   }
 
   void pump() {
+    guarded([&] { pump_unguarded(); });
+  }
+
+  void pump_unguarded() {
     if (closed_) return;
     if (writing_) return;  // the write's completion pumps again
     std::deque<Pending> frames;
@@ -286,7 +341,17 @@ class ProtocolSession : public FrameConsumer,
                         self->writing_ = false;
                         if (ec) return self->close_now();
                         self->pump();
+                        self->resume_if_drained();
                       });
+  }
+
+  void resume_if_drained() {
+    if (!paused_ || closed_ || closing_ || unsent() > srv_.opt.max_unsent_bytes / 2) return;
+    paused_ = false;
+    guarded([&] {
+      process_input();
+      if (!closing_ && !paused_) read();
+    });
   }
 
   Server::Impl& srv_;
@@ -296,7 +361,8 @@ class ProtocolSession : public FrameConsumer,
   std::array<char, 16384> rbuf_{};
   std::string ctrl_out_, wbuf_;
   bool hello_done_ = false, authorized_ = false, closing_ = false, writing_ = false;
-  bool closed_ = false, registered_ = false, counted_ = false;
+  bool closed_ = false, registered_ = false, counted_ = false, paused_ = false;
+  ConnectionSlot slot_;
   std::uint32_t next_sub_ = 1;
 
   std::mutex mu_;  // shared with the acquisition thread
@@ -308,8 +374,10 @@ class ProtocolSession : public FrameConsumer,
 
 }  // namespace
 
-void start_protocol_session(Server::Impl& srv, tcp::socket socket, std::string prefix) {
-  std::make_shared<ProtocolSession>(srv, std::move(socket), std::move(prefix))->start();
+void start_protocol_session(Server::Impl& srv, tcp::socket socket, std::string prefix,
+                            ConnectionSlot slot) {
+  std::make_shared<ProtocolSession>(srv, std::move(socket), std::move(prefix), std::move(slot))
+      ->start();
 }
 
 }  // namespace mimu::hub

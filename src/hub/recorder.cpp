@@ -2,8 +2,12 @@
 
 #include <fmt/format.h>
 
+#include <unistd.h>
+
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <set>
 #include <stdexcept>
@@ -243,6 +247,12 @@ struct Recorder::Impl {
     // file a reader (or a reader after a crash) sees whole.
     if (H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0)
       throw IoError(fmt::format("{}: cannot flush{}", path, h5::error_suffix()));
+    // Then to the disk itself: a crash or a power loss costs at most the
+    // frames since the last flush (flush_interval_s).
+    void* handle = nullptr;
+    if (H5Fget_vfd_handle(file.get(), H5P_DEFAULT, &handle) >= 0 && handle != nullptr &&
+        ::fsync(*static_cast<int*>(handle)) != 0)
+      throw IoError(fmt::format("{}: fsync failed: {}", path, std::strerror(errno)));
   }
 };
 

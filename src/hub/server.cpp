@@ -1,11 +1,17 @@
 #include "mimu/hub/server.hpp"
 
+#include <algorithm>
+#include <cstdio>
 #include <stdexcept>
 
 #include "mimu/hub/pipeline.hpp"
 #include "server_impl.hpp"
 
 namespace mimu::hub {
+
+void server_log(const std::string& line) {
+  std::fprintf(stderr, "mimu hub: %s\n", line.c_str());
+}
 
 namespace {
 
@@ -20,7 +26,8 @@ bool looks_like_http(const std::string& p) {
 /// connection silent for hello_timeout_s is closed.
 class Sniffer : public std::enable_shared_from_this<Sniffer> {
  public:
-  Sniffer(Server::Impl& srv, tcp::socket s) : srv_(srv), socket_(std::move(s)), timer_(srv.io) {}
+  Sniffer(Server::Impl& srv, tcp::socket s, ConnectionSlot slot)
+      : srv_(srv), socket_(std::move(s)), timer_(srv.io), slot_(std::move(slot)) {}
   void run() {
     auto self = shared_from_this();
     timer_.expires_after(
@@ -33,10 +40,17 @@ class Sniffer : public std::enable_shared_from_this<Sniffer> {
                        self->timer_.cancel();
                        if (ec) return;
                        std::string p(self->prefix_.data(), self->prefix_.size());
-                       if (looks_like_http(p))
-                         start_http_session(self->srv_, std::move(self->socket_), std::move(p));
-                       else
-                         start_protocol_session(self->srv_, std::move(self->socket_), std::move(p));
+                       try {
+                         if (looks_like_http(p))
+                           start_http_session(self->srv_, std::move(self->socket_), std::move(p),
+                                              std::move(self->slot_));
+                         else
+                           start_protocol_session(self->srv_, std::move(self->socket_),
+                                                  std::move(p), std::move(self->slot_));
+                       } catch (const std::exception& e) {
+                         ++self->srv_.handler_exceptions;
+                         server_log(std::string("starting a session: ") + e.what());
+                       }
                      });
   }
 
@@ -45,6 +59,7 @@ class Sniffer : public std::enable_shared_from_this<Sniffer> {
   tcp::socket socket_;
   asio::steady_timer timer_;
   std::array<char, 4> prefix_{};
+  ConnectionSlot slot_;
 };
 
 }  // namespace
@@ -52,10 +67,30 @@ class Sniffer : public std::enable_shared_from_this<Sniffer> {
 void Server::Impl::accept() {
   acceptor->async_accept([this](boost::system::error_code ec, tcp::socket s) {
     if (stopping) return;
-    if (!ec) {
+    if (ec) {
+      // Out of file descriptors (EMFILE, ENFILE) or memory: the pending
+      // connection stays queued and accept fails again at once. Wait,
+      // doubling from 10 ms to 1 s, instead of spinning.
+      ++accept_errors;
+      accept_delay_ms = std::clamp(accept_delay_ms * 2, 10, 1000);
+      if (accept_errors < 10 || accept_errors % 100 == 0)
+        server_log("accept: " + ec.message() + "; retrying in " + std::to_string(accept_delay_ms) +
+                   " ms");
+      if (!accept_backoff) accept_backoff = std::make_unique<asio::steady_timer>(io);
+      accept_backoff->expires_after(std::chrono::milliseconds(accept_delay_ms));
+      accept_backoff->async_wait([this](boost::system::error_code e) {
+        if (!e && !stopping) accept();
+      });
+      return;
+    }
+    accept_delay_ms = 0;
+    ++connections_total;
+    if (ConnectionSlot slot = take_slot()) {
       s.set_option(tcp::no_delay(true), ec);
-      ++connections_total;
-      std::make_shared<Sniffer>(*this, std::move(s))->run();
+      std::make_shared<Sniffer>(*this, std::move(s), std::move(slot))->run();
+    } else {
+      ++connections_refused;
+      s.close(ec);  // every place is taken: this one is closed unread
     }
     accept();
   });
@@ -91,7 +126,20 @@ void Server::start() {
   for (int i = 0; i < s.opt.io_threads; ++i)
     s.threads.emplace_back([&s] {
       (void)make_thread_realtime(s.opt.realtime_priority);
-      s.io.run();
+      // A handler's exception reaches here; the sessions catch their own, so
+      // this is the last net: log it and keep serving the other connections.
+      for (;;) {
+        try {
+          s.io.run();
+          return;
+        } catch (const std::exception& e) {
+          ++s.handler_exceptions;
+          server_log(std::string("I/O handler: ") + e.what());
+        } catch (...) {
+          ++s.handler_exceptions;
+          server_log("I/O handler: unknown exception");
+        }
+      }
     });
 }
 
@@ -102,6 +150,7 @@ void Server::stop() {
   const auto close_all = [&s] {
     boost::system::error_code ec;
     if (s.acceptor) s.acceptor->close(ec);
+    if (s.accept_backoff) s.accept_backoff->cancel();
     std::vector<std::shared_ptr<Closable>> live;
     {
       std::lock_guard lock(s.sessions_mutex);
@@ -131,6 +180,11 @@ nlohmann::json Server::status() const {
           {"frames_dropped", s.frames_dropped.load()},
           {"protocol_errors", s.protocol_errors.load()},
           {"http_requests", s.http_requests.load()},
+          {"connections_open", s.open_connections->load()},
+          {"connections_refused", s.connections_refused.load()},
+          {"accept_errors", s.accept_errors.load()},
+          {"wrong_tokens", s.wrong_tokens.load()},
+          {"handler_exceptions", s.handler_exceptions.load()},
           {"address", s.opt.address},
           {"port", s.bound_port.load()}};
 }

@@ -5,6 +5,7 @@
 #include <boost/asio.hpp>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -16,6 +17,13 @@ namespace mimu::hub {
 
 namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
+
+/// One of the server's max_connections places, held by a connection of any
+/// kind (not yet told apart, protocol, HTTP, SSE) for as long as it is open.
+using ConnectionSlot = std::shared_ptr<void>;
+
+/// One line on stderr: what the server refused or caught.
+void server_log(const std::string& line);
 
 /// A connection the server can close when it stops.
 class Closable {
@@ -37,8 +45,25 @@ struct Server::Impl {
   std::atomic<bool> stopping{false};
 
   std::atomic<std::size_t> clients{0};
+  // Shared with the slots, which may outlive the server in handlers the
+  // stopped I/O context destroys last.
+  std::shared_ptr<std::atomic<std::size_t>> open_connections =
+      std::make_shared<std::atomic<std::size_t>>(0);
   std::atomic<std::uint64_t> connections_total{0}, frames_dropped{0}, protocol_errors{0},
-      http_requests{0};
+      http_requests{0}, wrong_tokens{0}, connections_refused{0}, accept_errors{0},
+      handler_exceptions{0};
+  std::unique_ptr<asio::steady_timer> accept_backoff;
+  int accept_delay_ms = 0;
+
+  /// A place for a new connection, or null when max_connections are open.
+  ConnectionSlot take_slot() {
+    if (open_connections->fetch_add(1) >= opt.max_connections) {
+      --*open_connections;
+      return nullptr;
+    }
+    auto counter = open_connections;
+    return ConnectionSlot(static_cast<void*>(counter.get()), [counter](void*) { --*counter; });
+  }
 
   std::mutex sessions_mutex;
   std::vector<std::weak_ptr<Closable>> sessions;
@@ -53,8 +78,10 @@ struct Server::Impl {
 
 /// Starts the binary-protocol session on an accepted socket whose first
 /// bytes (`prefix`) were already read.
-void start_protocol_session(Server::Impl& srv, tcp::socket socket, std::string prefix);
+void start_protocol_session(Server::Impl& srv, tcp::socket socket, std::string prefix,
+                            ConnectionSlot slot);
 /// Starts an HTTP session (the Web API) likewise.
-void start_http_session(Server::Impl& srv, tcp::socket socket, std::string prefix);
+void start_http_session(Server::Impl& srv, tcp::socket socket, std::string prefix,
+                        ConnectionSlot slot);
 
 }  // namespace mimu::hub

@@ -1,6 +1,8 @@
 #include "mimu/hub/token.hpp"
 
+#include <cmath>
 #include <fstream>
+#include <map>
 #include <random>
 #include <stdexcept>
 
@@ -28,6 +30,21 @@ std::string read_token_file(const std::filesystem::path& path) {
   if (line.size() < 16)
     throw std::runtime_error(path.string() +
                              ": the token on its first line must have at least 16 characters");
+  // A guessable token is refused: the empirical entropy of its characters
+  // (Shannon, bits per character, times its length) must reach 64 bits, as
+  // 16 random hex digits do; a generated token has 128.
+  std::map<char, int> count;
+  for (const char c : line) ++count[c];
+  double bits = 0;
+  for (const auto& [c, n] : count) {
+    const double p = static_cast<double>(n) / static_cast<double>(line.size());
+    bits -= static_cast<double>(n) * std::log2(p);
+  }
+  if (bits < 64)
+    throw std::runtime_error(path.string() + ": the token is too easy to guess (" +
+                             std::to_string(static_cast<int>(bits)) +
+                             " bits; at least 64: use 32 random hex digits, as `openssl rand -hex "
+                             "16` prints)");
   return line;
 }
 

@@ -6,6 +6,8 @@
 #include <cstring>
 #include <vector>
 
+#include "mimu/net/stream_publisher.hpp"
+
 namespace mimu::net {
 namespace {
 
@@ -95,6 +97,7 @@ std::int64_t SimulatedClock::at(std::int64_t real_ns) const {
 
 SyncMaster::SyncMaster(const BrokerAddress& broker, std::string master_id, ClockFn clock)
     : clock_(std::move(clock)) {
+  check_hub_id(master_id);
   client_ = std::make_unique<MqttClient>("mimu-sync-master-" + master_id, broker);
   MqttClient* c = client_.get();
   client_->subscribe(request_topic(master_id), 0,
@@ -104,15 +107,26 @@ SyncMaster::SyncMaster(const BrokerAddress& broker, std::string master_id, Clock
                        const std::string id(reinterpret_cast<const char*>(p.data() + 1), p[0]);
                        std::int64_t t1;
                        std::memcpy(&t1, p.data() + 1 + p[0], 8);
-                       if (id.empty()) return;
-                       c->publish(reply_topic(id), pack(id, t1, t2, true), 0);
+                       // The id becomes a topic level: anything but one plain
+                       // level (a wildcard '#', '+', a '/') is not a request.
+                       try {
+                         check_hub_id(id);
+                       } catch (const MqttError&) {
+                         return;
+                       }
+                       try {
+                         c->publish(reply_topic(id), pack(id, t1, t2, true), 0);
+                       } catch (const MqttError&) {
+                         // The broker is away: the follower asks again.
+                       }
                      });
 }
 
 SyncFollower::SyncFollower(const BrokerAddress& broker, std::string follower_id,
                            std::string master_id, ClockFn clock, std::chrono::milliseconds period)
     : id_(std::move(follower_id)), master_(std::move(master_id)), clock_(std::move(clock)) {
-  if (id_.empty() || id_.size() > 64) throw MqttError("sync follower: id must be 1-64 characters");
+  check_hub_id(id_);
+  check_hub_id(master_);
   client_ = std::make_unique<MqttClient>("mimu-sync-" + id_, broker);
   client_->subscribe(reply_topic(id_), 0,
                      [this](const std::string&, std::span<const std::uint8_t> p) {

@@ -154,7 +154,16 @@ void MqttClient::on_message(mosquitto*, void* self, const mosquitto_message* msg
   for (std::size_t i = 0; i < handlers.size(); ++i) {
     bool match = false;
     mosquitto_topic_matches_sub(patterns[i].c_str(), msg->topic, &match);
-    if (match) handlers[i](msg->topic, payload);
+    if (!match) continue;
+    // An exception must not unwind through libmosquitto's C frames (that
+    // ends the process): a handler's failure drops this message only.
+    try {
+      handlers[i](msg->topic, payload);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "mimu mqtt: message on '%s' dropped: %s\n", msg->topic, e.what());
+    } catch (...) {
+      std::fprintf(stderr, "mimu mqtt: message on '%s' dropped\n", msg->topic);
+    }
   }
 }
 

@@ -32,9 +32,16 @@ const state = {
 window.mimu = state;
 
 // ---- token, messages, Web API ---------------------------------------------
-const params = new URLSearchParams(location.search);
-$('token').value = params.get('token') || localStorage.getItem('mimu-token') || '';
-$('token').addEventListener('change', () => localStorage.setItem('mimu-token', $('token').value));
+// The token comes after '#' (`mimu hub` prints that address): a browser never
+// sends the fragment to a server, and the page removes it from the address
+// bar and the history at once, keeping it for this tab only.
+const fromHash = new URLSearchParams(location.hash.slice(1)).get('token');
+if (fromHash) {
+  sessionStorage.setItem('mimu-token', fromHash);
+  history.replaceState(null, '', location.pathname + location.search);
+}
+$('token').value = sessionStorage.getItem('mimu-token') || '';
+$('token').addEventListener('change', () => sessionStorage.setItem('mimu-token', $('token').value));
 
 function say(text, ok = false) {
   $('msg').textContent = text;
@@ -234,7 +241,14 @@ function renderNodeList() {
     if (i === selected) li.className = 'sel';
     const s = st[i];
     const health = s ? (s.present ? `${s.missing + s.late + s.corrupt} lost` : 'absent') : '';
-    li.innerHTML = `<span class="sw" style="background:${COLORS[i % COLORS.length]}"></span>${n.name}<span class="st">${health}</span>`;
+    // Built from elements, not HTML text: a node's name is data, never markup.
+    const sw = document.createElement('span');
+    sw.className = 'sw';
+    sw.style.background = COLORS[i % COLORS.length];
+    const st2 = document.createElement('span');
+    st2.className = 'st';
+    st2.textContent = health;
+    li.append(sw, document.createTextNode(n.name), st2);
     li.onclick = () => selectNode(i);
     $('nodelist').appendChild(li);
   });

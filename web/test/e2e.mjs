@@ -154,7 +154,7 @@ try {
   page.on('pageerror', (e) => errors.push(e.message));
   // The wrong-token check below makes the browser log its 401; anything else counts.
   page.on('console', (m) => { if (m.type() === 'error' && !/status of 401/.test(m.text())) errors.push(m.text()); });
-  await page.goto(`http://127.0.0.1:${port}/?token=${token}`);
+  await page.goto(`http://127.0.0.1:${port}/#token=${token}`);
 
   // Connects and shows 7 nodes.
   await until('the page to connect', () => page.evaluate(() => window.mimu?.connected && window.mimu.frames > 5), 15000);

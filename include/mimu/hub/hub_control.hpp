@@ -54,6 +54,7 @@ class HubControl {
 
  private:
   nlohmann::json dispatch(const proto::Request& r);
+  bool wait_applied();
 
   Pipeline& pipeline_;
   std::shared_ptr<PluginService> plugins_;

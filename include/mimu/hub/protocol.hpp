@@ -58,6 +58,15 @@ std::string encode_message(MsgType type, std::string_view payload);
 
 // ---- JSON messages ---------------------------------------------------------
 
+/// At most `max_bytes` of `s` as valid UTF-8: cut at a character boundary,
+/// each byte that is not part of a well-formed sequence replaced by '?'.
+/// Every piece of client input quoted in a reply goes through this, so that
+/// the JSON encoder never meets invalid UTF-8.
+std::string safe_text(std::string_view s, std::size_t max_bytes);
+/// `j` as JSON text; invalid UTF-8 anywhere in it becomes U+FFFD instead of
+/// an exception (the reply paths must never throw).
+std::string dump_json(const nlohmann::json& j);
+
 /// A parsed client hello: {"protocol":"mimu-hub","version":1,"client":"...","token":"..."}.
 struct Hello {
   int version = 0;
