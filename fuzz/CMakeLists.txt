@@ -29,6 +29,28 @@ add_custom_command(
   VERBATIM)
 add_custom_target(mimu_protocol_fuzzer ALL DEPENDS ${MIMU_FUZZER})
 
+# The session fuzzer: the server's own sources built here with clang++-14 and
+# libFuzzer instrumentation, the rest of the hub from the g++-built libmimu.a
+# (the linker takes from the archive only what these objects do not define).
+set(MIMU_SESSION_FUZZER ${CMAKE_CURRENT_BINARY_DIR}/session_fuzzer)
+set(_session_src
+    ${CMAKE_CURRENT_SOURCE_DIR}/session_fuzzer.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/server.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/http_session.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/protocol_session.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/protocol.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/hub_control.cpp)
+add_custom_command(
+  OUTPUT ${MIMU_SESSION_FUZZER}
+  COMMAND ${MIMU_CLANGXX} -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined
+          -fno-sanitize-recover=undefined ${_incs} ${_session_src} $<TARGET_FILE:mimu>
+          $<TARGET_FILE:fmt::fmt> ${HDF5_C_LIBRARIES} ${MOSQUITTO_LIBRARY} -lpthread -ldl
+          -o ${MIMU_SESSION_FUZZER}
+  DEPENDS ${_session_src} mimu
+  COMMENT "Building the session fuzzer with clang++-14 (libFuzzer, ASan, UBSan)"
+  VERBATIM)
+add_custom_target(mimu_session_fuzzer ALL DEPENDS ${MIMU_SESSION_FUZZER})
+
 if(MIMU_BUILD_TESTS)
   # New inputs go to a scratch corpus in the build tree; the seeds stay as they are.
   set(_work ${CMAKE_CURRENT_BINARY_DIR}/corpus_work)
@@ -37,4 +59,10 @@ if(MIMU_BUILD_TESTS)
            COMMAND ${MIMU_FUZZER} -runs=200000 -max_total_time=30 -max_len=4096
                    -print_final_stats=1 ${_work} ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
   set_tests_properties(hub_protocol_fuzz PROPERTIES TIMEOUT 120)
+  set(_session_work ${CMAKE_CURRENT_BINARY_DIR}/session_corpus_work)
+  file(MAKE_DIRECTORY ${_session_work})
+  add_test(NAME hub_session_fuzz
+           COMMAND ${MIMU_SESSION_FUZZER} -runs=20000 -max_total_time=60 -max_len=4096
+                   -print_final_stats=1 ${_session_work} ${CMAKE_CURRENT_SOURCE_DIR}/session_corpus)
+  set_tests_properties(hub_session_fuzz PROPERTIES TIMEOUT 180 LABELS security)
 endif()

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -335,3 +336,55 @@ TEST(MqttBroker, TwoRealHubsPublishSynchronisedAndTheCollectorMergesEveryFrame) 
 }
 
 }  // namespace
+
+// A broker outage mid-stream: the publisher neither throws nor stops. Every
+// frame published from the outage on either reaches a subscriber once the
+// broker is back (the client reconnects by itself, with back-off) or is
+// counted as lost: exactly, frame for frame.
+TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
+  LocalBroker broker;
+  std::atomic<std::uint64_t> received{0};
+  PublisherOptions po;
+  po.hub_id = "outage";
+  po.broker = broker.address();
+  po.node_names = {"a", "b"};
+  StreamPublisher pub(po);
+  std::unique_ptr<MqttClient> sub;
+  const auto subscribe = [&] {
+    sub = std::make_unique<MqttClient>("outage-sub", broker.address());
+    sub->subscribe(orientation_topic("outage"), 1,
+                   [&](const std::string&, std::span<const std::uint8_t>) { ++received; });
+    std::this_thread::sleep_for(200ms);
+  };
+  subscribe();
+  std::uint64_t k = 0;
+  const auto publish_for = [&](std::chrono::milliseconds d) {
+    const auto until = std::chrono::steady_clock::now() + d;
+    while (std::chrono::steady_clock::now() < until || k % po.frames_per_message != 0) {
+      EXPECT_NO_THROW(pub.publish(frame(k, static_cast<std::int64_t>(k) * 1000000, 2), 1000.0f));
+      ++k;
+      std::this_thread::sleep_for(1ms);
+    }
+  };
+  publish_for(500ms);
+  EXPECT_TRUE(pub.wait_acknowledged(5s));
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(received.load() * po.frames_per_message, k) << "before the outage";
+  broker.kill_now();
+  sub.reset();
+  received = 0;
+  const std::uint64_t k0 = k;
+  publish_for(3000ms);  // the broker is away for 3 s
+  broker.restart();
+  subscribe();
+  const auto until = std::chrono::steady_clock::now() + 40s;
+  const auto accounted = [&] { return received * po.frames_per_message + pub.frames_lost(); };
+  while (std::chrono::steady_clock::now() < until &&
+         (received < 20 || accounted() + 10 * po.frames_per_message < k - k0))
+    publish_for(100ms);
+  EXPECT_TRUE(pub.wait_acknowledged(10s));
+  std::this_thread::sleep_for(500ms);
+  EXPECT_GE(received.load(), 20u) << "the publisher never sent again after the outage";
+  EXPECT_EQ(accounted(), k - k0) << "received " << received << " messages, lost "
+                                 << pub.frames_lost() << " frames of " << (k - k0);
+}

@@ -518,14 +518,30 @@ TEST(SecurityHub, RecordStartNeverOverwritesOrFollowsLinks) {
   const int fd = connect_to(hub.port);
   send_all(fd, hello(kToken));
   int id = 10;
+  std::string in;
   const auto ask = [&](const std::string& file_json) {
     send_all(fd, proto::encode_message(proto::MsgType::kRequest,
                                        R"({"id":)" + std::to_string(++id) +
                                            R"(,"op":"record_start","file":)" + file_json + "}"));
-    for (const auto& m : messages(read_some(fd, 1500ms)))
-      if (m.type == proto::MsgType::kReply) return json::parse(m.payload);
+    const auto until = std::chrono::steady_clock::now() + 3s;
+    while (std::chrono::steady_clock::now() < until) {
+      in += read_some(fd, 50ms);
+      std::string_view rest = in;
+      for (;;) {
+        const auto r = proto::decode_message(rest, proto::kMaxHubMessage);
+        if (r.status != proto::DecodeResult::Status::kMessage) break;
+        rest.remove_prefix(r.consumed);
+        if (r.message.type != proto::MsgType::kReply) continue;
+        const json j = json::parse(r.message.payload);
+        if (j.value("id", 0) == id) {
+          in.erase(0, in.size() - rest.size());
+          return j;
+        }
+      }
+    }
     return json();
   };
+
   for (const std::string f : {R"("keep.csv\u0000.csv")", R"("a\nb.csv")", R"("keep.csv")",
                               R"("link.csv")", R"("dangling.csv")", R"("\u001b[2J.csv")"}) {
     const json r = ask(f);

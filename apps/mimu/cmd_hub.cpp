@@ -183,6 +183,7 @@ int run_hub(const HubArgs& a) {
   std::unique_ptr<net::SyncMaster> sync_master;
   std::shared_ptr<net::SyncFollower> sync_follower;
   std::shared_ptr<hub::QueuedSink> mqtt_sink;
+  const net::MqttFrameSink* mqtt_raw = nullptr;  // owned by mqtt_sink
   std::string publishing;
   if (!a.mqtt.empty()) {
     const net::BrokerAddress broker = net::BrokerAddress::parse(a.mqtt);
@@ -200,8 +201,9 @@ int run_hub(const HubArgs& a) {
     po.hub_id = a.hub_id;
     po.broker = broker;
     for (const auto& n : nodes) po.node_names.push_back(n.name);
-    mqtt_sink = std::make_shared<hub::QueuedSink>(
-        std::make_unique<net::MqttFrameSink>(po, sync_follower), 4000);
+    auto mqtt = std::make_unique<net::MqttFrameSink>(po, sync_follower);
+    mqtt_raw = mqtt.get();
+    mqtt_sink = std::make_shared<hub::QueuedSink>(std::move(mqtt), 4000);
     h.pipeline().add_consumer(mqtt_sink);
     publishing = fmt::format(
         "publishing to mqtt://{} as mimu/v1/{}/orientation{}", broker.to_string(), a.hub_id,
@@ -241,8 +243,11 @@ int run_hub(const HubArgs& a) {
   h.stop();
   if (mqtt_sink) {
     mqtt_sink->close();
-    fmt::print("published {} frames to the broker ({} dropped)\n", mqtt_sink->frames_written(),
-               mqtt_sink->dropped());
+    const std::uint64_t lost = mqtt_raw ? mqtt_raw->frames_lost() : 0;
+    fmt::print(
+        "published {} frames to the broker ({} dropped in the hub's queue, {} lost while the "
+        "broker was away)\n",
+        mqtt_sink->frames_written() - lost, mqtt_sink->dropped(), lost);
   }
   fmt::print(
       "mimu hub: stopped after {} ticks ({} late), max tick lag {:.2f} ms, mean work {:.1f} "

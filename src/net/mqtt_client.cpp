@@ -94,6 +94,9 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
   // Small messages must leave at once (clock sync round trips, 10 ms
   // batches); Nagle's algorithm would hold them for the peer's delayed ACK.
   mosquitto_int_option(mosq_, MOSQ_OPT_TCP_NODELAY, 1);
+  // After a broker outage the client thread reconnects by itself, waiting
+  // 1 s, then doubling up to 16 s between attempts.
+  mosquitto_reconnect_delay_set(mosq_, 1, 16, true);
   int rc = mosquitto_connect_async(mosq_, broker_.host.c_str(), broker_.port, 30);
   if (rc == MOSQ_ERR_SUCCESS) rc = mosquitto_loop_start(mosq_);
   if (rc != MOSQ_ERR_SUCCESS) {
@@ -223,6 +226,24 @@ LocalBroker::LocalBroker(const std::string& executable) {
          << "max_queued_messages 100000\nmax_inflight_messages 1000\nlog_dest none\n"
          << "set_tcp_nodelay true\n";
   }
+  executable_ = executable;
+  spawn();
+}
+
+void LocalBroker::kill_now() {
+  if (pid_ <= 0) return;
+  ::kill(pid_, SIGKILL);
+  ::waitpid(pid_, nullptr, 0);
+  pid_ = -1;
+}
+
+void LocalBroker::restart() {
+  kill_now();
+  spawn();
+}
+
+void LocalBroker::spawn() {
+  const std::string& executable = executable_;
   pid_ = ::fork();
   if (pid_ < 0) throw MqttError("local broker: fork failed");
   if (pid_ == 0) {

@@ -53,7 +53,13 @@ void StreamPublisher::flush() {
   if (batch_.frames.empty()) return;
   batch_.seq = seq_++;
   const auto bytes = encode_batch(batch_);
-  client_->publish(orientation_topic(opt_.hub_id), bytes, opt_.qos);
+  try {
+    client_->publish(orientation_topic(opt_.hub_id), bytes, opt_.qos);
+  } catch (const MqttError&) {
+    // The broker is away (libmosquitto reconnects in the background with
+    // back-off): this batch is lost and counted; the next one is tried anew.
+    lost_ += batch_.frames.size();
+  }
   batch_.frames.clear();
 }
 

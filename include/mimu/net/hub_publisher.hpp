@@ -23,6 +23,8 @@ class MqttFrameSink : public hub::FrameSink {
   void flush() override { pub_.flush(); }
   void close() override;
   std::uint64_t frames_written() const override { return pub_.frames_published(); }
+  /// Frames lost while the broker was away (StreamPublisher::frames_lost).
+  std::uint64_t frames_lost() const { return pub_.frames_lost(); }
 
  private:
   StreamPublisher pub_;

@@ -82,8 +82,14 @@ class LocalBroker {
   LocalBroker(const LocalBroker&) = delete;
   LocalBroker& operator=(const LocalBroker&) = delete;
   BrokerAddress address() const { return {"127.0.0.1", port_}; }
+  /// Kills the broker (SIGKILL: an outage, not a shutdown) ...
+  void kill_now();
+  /// ... and starts it again on the same port.
+  void restart();
 
  private:
+  void spawn();
+  std::string executable_;
   int pid_ = -1;
   int port_ = 0;
   std::string config_path_;

@@ -38,6 +38,10 @@ class StreamPublisher {
   bool wait_acknowledged(std::chrono::milliseconds timeout);
   std::uint64_t frames_published() const { return frames_; }
   std::uint64_t messages_published() const { return seq_; }
+  /// Frames whose message the client could not hand to the broker (it was
+  /// away); their sequence numbers are skipped, so collectors see the gap.
+  /// Publishing resumes by itself once the client has reconnected.
+  std::uint64_t frames_lost() const { return lost_; }
 
  private:
   PublisherOptions opt_;
@@ -45,6 +49,7 @@ class StreamPublisher {
   StreamBatch batch_;
   std::uint32_t seq_ = 0;
   std::uint64_t frames_ = 0;
+  std::uint64_t lost_ = 0;
 };
 
 }  // namespace mimu::net
