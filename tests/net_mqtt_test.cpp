@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -110,6 +111,33 @@ TEST(TimeMerger, InterleavesHubsByTimeAndCountsLosses) {
   EXPECT_EQ(s[0].lost, 0u);
   EXPECT_EQ(s[1].lost, 10u);
   EXPECT_EQ(m.released_late(), 0u);
+}
+
+// Spoofed batches (a time of INT64_MAX, a tick far ahead that would count
+// 10^19 lost frames, a time running backwards, a NaN rate) are refused and
+// counted, and the hub's own stream goes on unharmed.
+TEST(TimeMerger, RefusesAndCountsImplausibleBatches) {
+  TimeMerger m(200ms);
+  const std::int64_t ms = 1000000;
+  m.push("a", batch(0, 0, 10, 0, ms), 0);
+  StreamBatch bad_time = batch(1, 10, 1, 0, ms);
+  bad_time.frames[0].time_ns = std::numeric_limits<std::int64_t>::max();
+  m.push("a", bad_time, 1);
+  m.push("a", batch(1, std::numeric_limits<std::uint64_t>::max() - 5, 1, 10 * ms, ms), 1);
+  m.push("a", batch(1, 10, 1, -5000 * ms, ms), 1);
+  StreamBatch bad_rate = batch(1, 10, 1, 10 * ms, ms);
+  bad_rate.rate_hz = std::numeric_limits<float>::quiet_NaN();
+  m.push("a", bad_rate, 1);
+  m.push("a", batch(1, 10, 10, 10 * ms, ms), 2);
+  std::vector<MergedFrame> out;
+  m.drain_all(out);
+  EXPECT_EQ(out.size(), 20u);
+  const auto s = m.stats();
+  ASSERT_EQ(s.size(), 1u);
+  EXPECT_EQ(s[0].refused, 4u);
+  EXPECT_EQ(s[0].lost, 0u);
+  EXPECT_EQ(s[0].last_tick, 19u);
+  for (const auto& f : out) EXPECT_LT(f.frame.time_ns, 20 * ms);
 }
 
 TEST(TimeMerger, ASilentHubDelaysTheStreamByAtMostMaxWait) {

@@ -104,13 +104,16 @@ double percentile(std::vector<double> v, double p) {
 }
 
 void print_status(const net::CollectorStatus& st, double elapsed_s) {
-  std::uint64_t frames = 0, lost = 0;
+  std::uint64_t frames = 0, lost = 0, refused = 0;
   for (const auto& h : st.hubs) {
     frames += h.frames;
     lost += h.lost;
+    refused += h.refused;
   }
-  fmt::print(stderr, "collect: {:6.1f} s  hubs {}  frames {}  lost {}  rows {}  bad messages {}\n",
-             elapsed_s, st.hubs.size(), frames, lost, st.rows_written, st.bad_messages);
+  fmt::print(stderr,
+             "collect: {:6.1f} s  hubs {}  frames {}  lost {}  rows {}  bad messages {}  "
+             "implausible batches refused {}\n",
+             elapsed_s, st.hubs.size(), frames, lost, st.rows_written, st.bad_messages, refused);
 }
 
 void run_collect(const CollectArgs& a) {

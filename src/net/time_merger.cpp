@@ -1,6 +1,7 @@
 #include "mimu/net/time_merger.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace mimu::net {
@@ -20,9 +21,51 @@ void TimeMerger::expect(const std::string& hub, std::int64_t now_ns) {
   h.expected = true;
 }
 
+namespace {
+
+// Bounds a genuine hub stays within: a gap of an hour of ticks is longer
+// than any broker outage a session survives, and a tick's time may run
+// ahead of its tick count (a stalled hub resumes pacing from now) but not by
+// more than a minute per gap, nor go back by more than a second (a
+// follower's clock estimate is corrected by milliseconds).
+constexpr double kMaxRateHz = 100000;
+constexpr double kMaxGapS = 3600;
+constexpr double kMaxAheadS = 60, kMaxBehindS = 1;
+
+}  // namespace
+
+bool TimeMerger::plausible(const HubState& h, const StreamBatch& batch) {
+  if (!std::isfinite(batch.rate_hz) || batch.rate_hz <= 0 || batch.rate_hz > kMaxRateHz)
+    return false;
+  bool any = h.any;
+  std::uint64_t last_tick = h.stats.last_tick;
+  std::int64_t last_time = h.stats.last_time_ns;
+  for (const StreamFrame& f : batch.frames) {
+    if (any) {
+      const double dticks = static_cast<double>(f.tick) - static_cast<double>(last_tick);
+      const double dt_s = (static_cast<double>(f.time_ns) - static_cast<double>(last_time)) * 1e-9;
+      const double span_s = dticks / batch.rate_hz;
+      if (std::abs(span_s) > kMaxGapS) return false;
+      if (dt_s > span_s + kMaxAheadS || dt_s < span_s - kMaxBehindS) return false;
+    }
+    if (!any || f.tick > last_tick) {
+      last_tick = f.tick;
+      last_time = f.time_ns;
+    }
+    any = true;
+  }
+  return true;
+}
+
 void TimeMerger::push(const std::string& hub, const StreamBatch& batch, std::int64_t arrival_ns) {
   HubState& h = state(hub);
   const std::size_t index = index_.at(hub);
+  // A spoofed or corrupt batch (a time of INT64_MAX, a tick far ahead that
+  // would count 10^19 lost frames) is refused whole and counted.
+  if (!plausible(h, batch)) {
+    ++h.stats.refused;
+    return;
+  }
   ++h.stats.batches;
   h.last_arrival_ns = arrival_ns;
   for (const StreamFrame& f : batch.frames) {

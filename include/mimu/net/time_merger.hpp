@@ -29,6 +29,7 @@ struct HubStats {
   std::uint64_t frames = 0;
   std::uint64_t lost = 0;          // ticks skipped between consecutive frames
   std::uint64_t out_of_order = 0;  // frames whose tick is not after the previous one
+  std::uint64_t refused = 0;       // batches refused as implausible (TimeMerger::push)
   std::uint64_t first_tick = 0, last_tick = 0;
   std::int64_t last_time_ns = 0;
 };
@@ -66,6 +67,7 @@ class TimeMerger {
     bool expected = false;
   };
   HubState& state(const std::string& hub);
+  static bool plausible(const HubState& h, const StreamBatch& batch);
   void release(std::multimap<std::int64_t, Pending>::iterator it, std::vector<MergedFrame>& out);
 
   std::int64_t max_wait_ns_;
