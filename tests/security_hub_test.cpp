@@ -14,6 +14,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -67,9 +68,10 @@ struct HubProcess {
                                      "--nodes",      "2",
                                      "--rate",       "100",
                                      "--sim-loop",   "3",
-                                     "--token-file", (dir / "token.txt").string(),
                                      "--web-dir",    (dir / "web").string(),
                                      "--record-dir", (dir / "rec").string()};
+    if (std::find(extra.begin(), extra.end(), "--token-file") == extra.end())
+      extra.insert(extra.begin(), {"--token-file", (dir / "token.txt").string()});
     args.insert(args.end(), extra.begin(), extra.end());
     pid = fork();
     if (pid == 0) {
