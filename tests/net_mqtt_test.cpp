@@ -376,6 +376,7 @@ TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
   po.hub_id = "outage";
   po.broker = broker.address();
   po.node_names = {"a", "b"};
+  po.max_backlog_messages = 100;  // of the ~360 batches of the outage, the rest are lost
   StreamPublisher pub(po);
   std::unique_ptr<MqttClient> sub;
   const auto subscribe = [&] {
@@ -402,7 +403,9 @@ TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
   sub.reset();
   received = 0;
   const std::uint64_t k0 = k;
-  publish_for(3000ms);  // the broker is away for 3 s
+  // The broker is away for 4.5 s: the publisher's retries (after 1, 3, 7 s)
+  // then reconnect only after the new subscriber is in place.
+  publish_for(4500ms);
   broker.restart();
   subscribe();
   const auto until = std::chrono::steady_clock::now() + 40s;
@@ -413,6 +416,7 @@ TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
   EXPECT_TRUE(pub.wait_acknowledged(10s));
   std::this_thread::sleep_for(500ms);
   EXPECT_GE(received.load(), 20u) << "the publisher never sent again after the outage";
+  EXPECT_GT(pub.frames_lost(), 0u) << "a backlog past max_backlog_messages is dropped";
   EXPECT_EQ(accounted(), k - k0) << "received " << received << " messages, lost "
                                  << pub.frames_lost() << " frames of " << (k - k0);
 }

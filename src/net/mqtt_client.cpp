@@ -174,7 +174,9 @@ void MqttClient::publish(const std::string& topic, std::span<const std::uint8_t>
                          bool retain) {
   const int rc = mosquitto_publish(mosq_, nullptr, topic.c_str(), static_cast<int>(payload.size()),
                                    payload.data(), qos, retain);
-  if (rc != MOSQ_ERR_SUCCESS)
+  // Without a connection libmosquitto still keeps a QoS 1 or 2 message and
+  // sends it once it has reconnected: that message is published, not lost.
+  if (rc != MOSQ_ERR_SUCCESS && !(rc == MOSQ_ERR_NO_CONN && qos > 0))
     throw MqttError(fmt::format("MQTT broker {}: publish to '{}' failed ({})", broker_.to_string(),
                                 topic, mosquitto_strerror(rc)));
   // QoS 0 messages get the publish callback too, once written to the socket.

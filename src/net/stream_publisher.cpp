@@ -53,12 +53,19 @@ void StreamPublisher::flush() {
   if (batch_.frames.empty()) return;
   batch_.seq = seq_++;
   const auto bytes = encode_batch(batch_);
-  try {
-    client_->publish(orientation_topic(opt_.hub_id), bytes, opt_.qos);
-  } catch (const MqttError&) {
-    // The broker is away (libmosquitto reconnects in the background with
-    // back-off): this batch is lost and counted; the next one is tried anew.
+  // The broker may be away (libmosquitto reconnects in the background with
+  // back-off): a batch that cannot be sent or kept is lost and counted; the
+  // next one is tried anew.
+  const bool backlog_full =
+      opt_.qos > 0 && client_->published() - client_->acknowledged() >= opt_.max_backlog_messages;
+  if (backlog_full) {
     lost_ += batch_.frames.size();
+  } else {
+    try {
+      client_->publish(orientation_topic(opt_.hub_id), bytes, opt_.qos);
+    } catch (const MqttError&) {
+      lost_ += batch_.frames.size();
+    }
   }
   batch_.frames.clear();
 }

@@ -45,6 +45,8 @@ class MqttClient {
   MqttClient(const MqttClient&) = delete;
   MqttClient& operator=(const MqttClient&) = delete;
 
+  /// Throws MqttError if the message cannot be sent; a QoS 1/2 message
+  /// published while the broker is away is kept and sent after reconnecting.
   void publish(const std::string& topic, std::span<const std::uint8_t> payload, int qos,
                bool retain = false);
   /// Subscribes now and after every reconnect; `handler` runs on the network thread.

@@ -27,6 +27,10 @@ struct PublisherOptions {
   std::vector<std::string> node_names;
   std::size_t frames_per_message = 10;
   int qos = 1;
+  // QoS 1 messages the broker has not acknowledged yet (kept by the client
+  // while the broker is away, sent when it is back); past this a batch is
+  // dropped and counted lost. 3000: 30 s of a 1 kHz stream.
+  std::size_t max_backlog_messages = 3000;
 };
 
 class StreamPublisher {
@@ -38,9 +42,10 @@ class StreamPublisher {
   bool wait_acknowledged(std::chrono::milliseconds timeout);
   std::uint64_t frames_published() const { return frames_; }
   std::uint64_t messages_published() const { return seq_; }
-  /// Frames whose message the client could not hand to the broker (it was
-  /// away); their sequence numbers are skipped, so collectors see the gap.
-  /// Publishing resumes by itself once the client has reconnected.
+  /// Frames dropped because the broker was away: at QoS 0 every batch
+  /// published meanwhile, at QoS 1 the batches past max_backlog_messages
+  /// (the rest are sent after the reconnect). Their sequence numbers are
+  /// skipped, so collectors see the gap. Publishing resumes by itself.
   std::uint64_t frames_lost() const { return lost_; }
 
  private:
