@@ -125,12 +125,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     off += static_cast<std::size_t>(n);
   }
   ::shutdown(fd, SHUT_WR);
-  // Read until the hub closes, or 50 ms without a byte (an event stream, a
-  // subscription, a request still waiting for its body).
+  // Read until the hub closes, 20 ms without a byte (a request still
+  // waiting for its body) or 200 ms in all (an event stream, a subscription).
   std::string out;
-  for (;;) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(200);
+  while (std::chrono::steady_clock::now() < until) {
     pollfd p{fd, POLLIN, 0};
-    if (::poll(&p, 1, 50) <= 0) break;
+    if (::poll(&p, 1, 20) <= 0) break;
     char buf[16384];
     const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
     if (n <= 0) break;
