@@ -44,7 +44,7 @@ add_custom_command(
   OUTPUT ${MIMU_SESSION_FUZZER}
   COMMAND ${MIMU_CLANGXX} -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined
           -fno-sanitize-recover=undefined ${_incs} ${_session_src} $<TARGET_FILE:mimu>
-          $<TARGET_FILE:fmt::fmt> ${HDF5_C_LIBRARIES} ${MOSQUITTO_LIBRARY} -lpthread -ldl
+          $<TARGET_FILE:fmt::fmt> ${HDF5_C_LIBRARY_hdf5} ${MOSQUITTO_LIBRARY} -lpthread -ldl
           -o ${MIMU_SESSION_FUZZER}
   DEPENDS ${_session_src} mimu
   COMMENT "Building the session fuzzer with clang++-14 (libFuzzer, ASan, UBSan)"
