@@ -22,12 +22,43 @@ add_custom_command(
   COMMAND ${MIMU_CLANGXX} -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined
           -fno-sanitize-recover=undefined ${_incs}
           ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/server/protocol.cpp
+          ${PROJECT_SOURCE_DIR}/src/hub/acquisition/safe_text.cpp
           -o ${MIMU_FUZZER}
   DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/protocol_fuzzer.cpp ${PROJECT_SOURCE_DIR}/src/hub/server/protocol.cpp
+          ${PROJECT_SOURCE_DIR}/src/hub/acquisition/safe_text.cpp
           ${PROJECT_SOURCE_DIR}/include/mimu/hub/server/protocol.hpp
   COMMENT "Building the protocol fuzzer with clang++-14 (libFuzzer, ASan, UBSan)"
   VERBATIM)
 add_custom_target(mimu_protocol_fuzzer ALL DEPENDS ${MIMU_FUZZER})
+
+# The session fuzzer: the server's own sources built here with clang++-14 and
+# libFuzzer instrumentation, the rest of the hub from the g++-built libmimu.a
+# (the linker takes from the archives only what these objects do not define).
+set(MIMU_SESSION_FUZZER ${CMAKE_CURRENT_BINARY_DIR}/session_fuzzer)
+set(_session_src
+    ${CMAKE_CURRENT_SOURCE_DIR}/session_fuzzer.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/server/server.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/server/http_session.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/server/protocol_session.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/server/protocol.cpp
+    ${PROJECT_SOURCE_DIR}/src/hub/server/hub_control.cpp)
+set(_session_libs mimu_hub mimu_hub_server mimu_hub_recording mimu_hub_plugins
+    mimu_hub_acquisition mimu_hub_devices mimu_eval mimu_sim mimu_io mimu_config)
+set(_session_archives "")
+foreach(l ${_session_libs})
+  list(APPEND _session_archives $<TARGET_FILE:${l}>)
+endforeach()
+add_custom_command(
+  OUTPUT ${MIMU_SESSION_FUZZER}
+  COMMAND ${MIMU_CLANGXX} -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined
+          -fno-sanitize-recover=undefined ${_incs} -I${PROJECT_SOURCE_DIR}/src/hub/server
+          ${_session_src} -Wl,--start-group ${_session_archives} -Wl,--end-group
+          $<TARGET_FILE:fmt::fmt> ${HDF5_C_LIBRARY_hdf5} ${MOSQUITTO_LIBRARY} -lpthread -ldl
+          -o ${MIMU_SESSION_FUZZER}
+  DEPENDS ${_session_src} ${_session_libs}
+  COMMENT "Building the session fuzzer with clang++-14 (libFuzzer, ASan, UBSan)"
+  VERBATIM)
+add_custom_target(mimu_session_fuzzer ALL DEPENDS ${MIMU_SESSION_FUZZER})
 
 if(MIMU_BUILD_TESTS)
   # New inputs go to a scratch corpus in the build tree; the seeds stay as they are.
@@ -37,4 +68,10 @@ if(MIMU_BUILD_TESTS)
            COMMAND ${MIMU_FUZZER} -runs=200000 -max_total_time=30 -max_len=4096
                    -print_final_stats=1 ${_work} ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
   set_tests_properties(hub_protocol_fuzz PROPERTIES TIMEOUT 120)
+  set(_session_work ${CMAKE_CURRENT_BINARY_DIR}/session_corpus_work)
+  file(MAKE_DIRECTORY ${_session_work})
+  add_test(NAME hub_session_fuzz
+           COMMAND ${MIMU_SESSION_FUZZER} -runs=20000 -max_total_time=60 -max_len=4096
+                   -print_final_stats=1 ${_session_work} ${CMAKE_CURRENT_SOURCE_DIR}/session_corpus)
+  set_tests_properties(hub_session_fuzz PROPERTIES TIMEOUT 180 LABELS security)
 endif()

@@ -14,11 +14,16 @@ foreach(src ${MIMU_TEST_SOURCES})
     MIMU_BROAD_DIR="${MIMU_BROAD_DIR}"
     MIMU_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MIMU_CLI_PATH="$<TARGET_FILE:mimu_cli>")
-  # Label "tsan": the threaded layers' suites, which scripts/test.sh also
-  # runs under ThreadSanitizer.
+  # Labels: the binary's name; "tsan" for the threaded layers' suites, which
+  # scripts/test.sh also runs under ThreadSanitizer; "security" for the
+  # attack tests (tests/security_*_test.cpp), which run a real `mimu hub`.
   set(labels ${name})
-  if(name MATCHES "^(hub_|net_|clock_model_)")
+  if(name MATCHES "^(hub_|net_|clock_model_|security_)")
     list(APPEND labels tsan)
+  endif()
+  if(name MATCHES "^security_")
+    add_dependencies(${name} mimu_cli)
+    list(APPEND labels security)
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS "${labels}")
 endforeach()

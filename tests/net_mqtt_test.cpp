@@ -4,10 +4,12 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -109,6 +111,33 @@ TEST(TimeMerger, InterleavesHubsByTimeAndCountsLosses) {
   EXPECT_EQ(s[0].lost, 0u);
   EXPECT_EQ(s[1].lost, 10u);
   EXPECT_EQ(m.released_late(), 0u);
+}
+
+// Spoofed batches (a time of INT64_MAX, a tick far ahead that would count
+// 10^19 lost frames, a time running backwards, a NaN rate) are refused and
+// counted, and the hub's own stream goes on unharmed.
+TEST(TimeMerger, RefusesAndCountsImplausibleBatches) {
+  TimeMerger m(200ms);
+  const std::int64_t ms = 1000000;
+  m.push("a", batch(0, 0, 10, 0, ms), 0);
+  StreamBatch bad_time = batch(1, 10, 1, 0, ms);
+  bad_time.frames[0].time_ns = std::numeric_limits<std::int64_t>::max();
+  m.push("a", bad_time, 1);
+  m.push("a", batch(1, std::numeric_limits<std::uint64_t>::max() - 5, 1, 10 * ms, ms), 1);
+  m.push("a", batch(1, 10, 1, -5000 * ms, ms), 1);
+  StreamBatch bad_rate = batch(1, 10, 1, 10 * ms, ms);
+  bad_rate.rate_hz = std::numeric_limits<float>::quiet_NaN();
+  m.push("a", bad_rate, 1);
+  m.push("a", batch(1, 10, 10, 10 * ms, ms), 2);
+  std::vector<MergedFrame> out;
+  m.drain_all(out);
+  EXPECT_EQ(out.size(), 20u);
+  const auto s = m.stats();
+  ASSERT_EQ(s.size(), 1u);
+  EXPECT_EQ(s[0].refused, 4u);
+  EXPECT_EQ(s[0].lost, 0u);
+  EXPECT_EQ(s[0].last_tick, 19u);
+  for (const auto& f : out) EXPECT_LT(f.frame.time_ns, 20 * ms);
 }
 
 TEST(TimeMerger, ASilentHubDelaysTheStreamByAtMostMaxWait) {
@@ -335,3 +364,59 @@ TEST(MqttBroker, TwoRealHubsPublishSynchronisedAndTheCollectorMergesEveryFrame) 
 }
 
 }  // namespace
+
+// A broker outage mid-stream: the publisher neither throws nor stops. Every
+// frame published from the outage on either reaches a subscriber once the
+// broker is back (the client reconnects by itself, with back-off) or is
+// counted as lost: exactly, frame for frame.
+TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
+  LocalBroker broker;
+  std::atomic<std::uint64_t> received{0};
+  PublisherOptions po;
+  po.hub_id = "outage";
+  po.broker = broker.address();
+  po.node_names = {"a", "b"};
+  po.max_backlog_messages = 100;  // of the ~360 batches of the outage, the rest are lost
+  StreamPublisher pub(po);
+  std::unique_ptr<MqttClient> sub;
+  const auto subscribe = [&] {
+    sub = std::make_unique<MqttClient>("outage-sub", broker.address());
+    sub->subscribe(orientation_topic("outage"), 1,
+                   [&](const std::string&, std::span<const std::uint8_t>) { ++received; });
+    std::this_thread::sleep_for(200ms);
+  };
+  subscribe();
+  std::uint64_t k = 0;
+  const auto publish_for = [&](std::chrono::milliseconds d) {
+    const auto until = std::chrono::steady_clock::now() + d;
+    while (std::chrono::steady_clock::now() < until || k % po.frames_per_message != 0) {
+      EXPECT_NO_THROW(pub.publish(frame(k, static_cast<std::int64_t>(k) * 1000000, 2), 1000.0f));
+      ++k;
+      std::this_thread::sleep_for(1ms);
+    }
+  };
+  publish_for(500ms);
+  EXPECT_TRUE(pub.wait_acknowledged(5s));
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(received.load() * po.frames_per_message, k) << "before the outage";
+  broker.kill_now();
+  sub.reset();
+  received = 0;
+  const std::uint64_t k0 = k;
+  // The broker is away for 4.5 s: the publisher's retries (after 1, 3, 7 s)
+  // then reconnect only after the new subscriber is in place.
+  publish_for(4500ms);
+  broker.restart();
+  subscribe();
+  const auto until = std::chrono::steady_clock::now() + 40s;
+  const auto accounted = [&] { return received * po.frames_per_message + pub.frames_lost(); };
+  while (std::chrono::steady_clock::now() < until &&
+         (received < 20 || accounted() + 10 * po.frames_per_message < k - k0))
+    publish_for(100ms);
+  EXPECT_TRUE(pub.wait_acknowledged(10s));
+  std::this_thread::sleep_for(500ms);
+  EXPECT_GE(received.load(), 20u) << "the publisher never sent again after the outage";
+  EXPECT_GT(pub.frames_lost(), 0u) << "a backlog past max_backlog_messages is dropped";
+  EXPECT_EQ(accounted(), k - k0) << "received " << received << " messages, lost "
+                                 << pub.frames_lost() << " frames of " << (k - k0);
+}

@@ -94,6 +94,9 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
   // Small messages must leave at once (clock sync round trips, 10 ms
   // batches); Nagle's algorithm would hold them for the peer's delayed ACK.
   mosquitto_int_option(mosq_, MOSQ_OPT_TCP_NODELAY, 1);
+  // After a broker outage the client thread reconnects by itself, waiting
+  // 1 s, then doubling up to 16 s between attempts.
+  mosquitto_reconnect_delay_set(mosq_, 1, 16, true);
   int rc = mosquitto_connect_async(mosq_, broker_.host.c_str(), broker_.port, 30);
   if (rc == MOSQ_ERR_SUCCESS) rc = mosquitto_loop_start(mosq_);
   if (rc != MOSQ_ERR_SUCCESS) {
@@ -154,7 +157,16 @@ void MqttClient::on_message(mosquitto*, void* self, const mosquitto_message* msg
   for (std::size_t i = 0; i < handlers.size(); ++i) {
     bool match = false;
     mosquitto_topic_matches_sub(patterns[i].c_str(), msg->topic, &match);
-    if (match) handlers[i](msg->topic, payload);
+    if (!match) continue;
+    // An exception must not unwind through libmosquitto's C frames (that
+    // ends the process): a handler's failure drops this message only.
+    try {
+      handlers[i](msg->topic, payload);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "mimu mqtt: message on '%s' dropped: %s\n", msg->topic, e.what());
+    } catch (...) {
+      std::fprintf(stderr, "mimu mqtt: message on '%s' dropped\n", msg->topic);
+    }
   }
 }
 
@@ -162,7 +174,9 @@ void MqttClient::publish(const std::string& topic, std::span<const std::uint8_t>
                          bool retain) {
   const int rc = mosquitto_publish(mosq_, nullptr, topic.c_str(), static_cast<int>(payload.size()),
                                    payload.data(), qos, retain);
-  if (rc != MOSQ_ERR_SUCCESS)
+  // Without a connection libmosquitto still keeps a QoS 1 or 2 message and
+  // sends it once it has reconnected: that message is published, not lost.
+  if (rc != MOSQ_ERR_SUCCESS && !(rc == MOSQ_ERR_NO_CONN && qos > 0))
     throw MqttError(fmt::format("MQTT broker {}: publish to '{}' failed ({})", broker_.to_string(),
                                 topic, mosquitto_strerror(rc)));
   // QoS 0 messages get the publish callback too, once written to the socket.
@@ -214,6 +228,24 @@ LocalBroker::LocalBroker(const std::string& executable) {
          << "max_queued_messages 100000\nmax_inflight_messages 1000\nlog_dest none\n"
          << "set_tcp_nodelay true\n";
   }
+  executable_ = executable;
+  spawn();
+}
+
+void LocalBroker::kill_now() {
+  if (pid_ <= 0) return;
+  ::kill(pid_, SIGKILL);
+  ::waitpid(pid_, nullptr, 0);
+  pid_ = -1;
+}
+
+void LocalBroker::restart() {
+  kill_now();
+  spawn();
+}
+
+void LocalBroker::spawn() {
+  const std::string& executable = executable_;
   pid_ = ::fork();
   if (pid_ < 0) throw MqttError("local broker: fork failed");
   if (pid_ == 0) {

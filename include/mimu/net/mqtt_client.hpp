@@ -45,6 +45,8 @@ class MqttClient {
   MqttClient(const MqttClient&) = delete;
   MqttClient& operator=(const MqttClient&) = delete;
 
+  /// Throws MqttError if the message cannot be sent; a QoS 1/2 message
+  /// published while the broker is away is kept and sent after reconnecting.
   void publish(const std::string& topic, std::span<const std::uint8_t> payload, int qos,
                bool retain = false);
   /// Subscribes now and after every reconnect; `handler` runs on the network thread.
@@ -82,8 +84,14 @@ class LocalBroker {
   LocalBroker(const LocalBroker&) = delete;
   LocalBroker& operator=(const LocalBroker&) = delete;
   BrokerAddress address() const { return {"127.0.0.1", port_}; }
+  /// Kills the broker (SIGKILL: an outage, not a shutdown) ...
+  void kill_now();
+  /// ... and starts it again on the same port.
+  void restart();
 
  private:
+  void spawn();
+  std::string executable_;
   int pid_ = -1;
   int port_ = 0;
   std::string config_path_;

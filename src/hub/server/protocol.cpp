@@ -120,6 +120,10 @@ std::string encode_message(MsgType type, std::string_view payload) {
   return out;
 }
 
+std::string dump_json(const nlohmann::json& j) {
+  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
 Hello parse_hello(std::string_view payload) {
   const nlohmann::json j = parse_object(payload, "hello");
   Hello h;
@@ -133,7 +137,7 @@ Hello parse_hello(std::string_view payload) {
   h.version = v->get<int>();
   if (const auto c = j.find("client"); c != j.end()) {
     if (!c->is_string()) throw std::invalid_argument("hello: field 'client' must be a string");
-    h.client = c->get<std::string>().substr(0, 64);
+    h.client = safe_text(c->get<std::string>(), 64);
   }
   if (const auto t = j.find("token"); t != j.end()) {
     if (!t->is_string()) throw std::invalid_argument("hello: field 'token' must be a string");
@@ -173,7 +177,7 @@ Request parse_request(std::string_view payload) {
   r.op = op->get<std::string>();
   const auto& ops = request_ops();
   if (std::find(ops.begin(), ops.end(), r.op) == ops.end())
-    throw std::invalid_argument("request: unknown op '" + r.op.substr(0, 64) + "'");
+    throw std::invalid_argument("request: unknown op '" + safe_text(r.op, 64) + "'");
   return r;
 }
 

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "mimu/hub/acquisition/frame.hpp"
+#include "mimu/hub/acquisition/safe_text.hpp"
 
 namespace mimu::hub::proto {
 
@@ -57,6 +58,12 @@ void append_message(std::string& out, MsgType type, std::string_view payload);
 std::string encode_message(MsgType type, std::string_view payload);
 
 // ---- JSON messages ---------------------------------------------------------
+
+/// Client text made safe to quote (hub/acquisition/safe_text.hpp).
+using hub::safe_text;
+/// `j` as JSON text; invalid UTF-8 anywhere in it becomes U+FFFD instead of
+/// an exception (the reply paths must never throw).
+std::string dump_json(const nlohmann::json& j);
 
 /// A parsed client hello: {"protocol":"mimu-hub","version":1,"client":"...","token":"..."}.
 struct Hello {
