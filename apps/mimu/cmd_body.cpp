@@ -6,9 +6,11 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 
 #include "commands.hpp"
 #include "mimu/body/bvh.hpp"
+#include "mimu/body/joint_heading.hpp"
 #include "mimu/body/recording_store.hpp"
 #include "mimu/body/session_files.hpp"
 #include "mimu/body/sim_eval.hpp"
@@ -41,62 +43,115 @@ body::TimeWindow parse_window(const std::string& s, const char* option) {
 
 struct SessionArgs {
   std::string input, output, model = default_model(), calibration, filter = "robust";
-  std::string static_window = "0.5:2.8", functional_window;
+  std::string static_window = "0.5:2.8", functional_window, map, heading_reset;
+  std::string joint_heading = "auto";
   bool store = false, no_mag = false;
   int decimate = 1;
+  double axis_cutoff_hz = body::CalibrationOptions{}.lowpass_hz;
 };
 
 struct Session {
   body::BodyModel model;
-  std::vector<std::string> files;
+  body::SessionInput input;
   std::vector<body::NodeSeries> nodes;
+  std::string fusion;  // "6D" or "9D"
 };
 
 Session load_session(const SessionArgs& a) {
   Session s;
   s.model = body::read_body_model(a.model);
-  s.files = body::node_files(a.input, s.model);
+  body::NodeMap map;
+  if (!a.map.empty()) map = body::read_node_map(a.map, &s.model);
+  s.model = body::apply_map(s.model, map);
+  s.input = body::read_session(a.input, s.model, map);
   eval::RunOptions ro;
   ro.filter = a.filter;
-  ro.use_magnetometer = !a.no_mag;
-  s.nodes = body::fuse_session(s.files, s.model, ro);
+  ro.use_magnetometer = !a.no_mag && s.input.has_magnetometer;
+  s.fusion = ro.use_magnetometer ? "9D" : "6D";
+  fmt::print("{}: {}, {} nodes for the model '{}'; {} ({})\n", a.input,
+             body::layout_name(s.input.layout), s.model.segments.size(), s.model.name, s.fusion,
+             ro.use_magnetometer ? "gyroscope, accelerometer and magnetometer"
+             : a.no_mag          ? "--no-mag: gyroscope and accelerometer only"
+                        : "the recording has no magnetometer: gyroscope and accelerometer only");
+  s.nodes = body::fuse_session(s.input, s.model, ro);
   return s;
 }
 
-// The calibration given with --calibration, else the one stored in the first
-// node's file.
+// The calibration given with --calibration, else the one stored in the
+// recording.
 body::BodyCalibration session_calibration(const SessionArgs& a, const Session& s) {
-  if (!a.calibration.empty()) return body::read_body_calibration(a.calibration, &s.model);
-  if (auto c = body::load_calibration(s.files.front(), &s.model)) return *c;
-  throw std::runtime_error(
-      fmt::format("{}: no body calibration stored; run `mimu body calibrate` or pass --calibration",
-                  s.files.front()));
+  std::optional<body::BodyCalibration> cal;
+  std::string from = a.calibration;
+  if (!a.calibration.empty()) {
+    cal = body::read_body_calibration(a.calibration, &s.model);
+  } else {
+    from = s.input.files.front();
+    cal = body::load_calibration(from, &s.model);
+  }
+  if (!cal)
+    throw std::runtime_error(fmt::format(
+        "{}: no body calibration stored; run `mimu body calibrate` or pass --calibration", from));
+  if (!cal->fusion.empty() && cal->fusion != s.fusion)
+    throw std::runtime_error(fmt::format(
+        "{}: calibration made in {}, this run is {}: its per-node heading offsets belong to the "
+        "other filter setting (calibrate again, or {} --no-mag)",
+        from, cal->fusion, s.fusion, s.fusion == "9D" ? "add" : "drop"));
+  return *cal;
+}
+
+// Segment orientations, the kinematic heading correction (6D by default) and
+// a heading reset, as the options ask.
+body::SegmentOrientationTable session_segments(const SessionArgs& a, const Session& s,
+                                               const body::BodyCalibration& cal) {
+  auto seg = body::segment_orientations(s.model, cal, body::match_nodes(s.model, s.nodes));
+  if (!a.heading_reset.empty()) {
+    const auto w = parse_window(a.heading_reset, "--heading-reset");
+    body::reset_headings_at(seg, w.from_s, w.to_s);
+    fmt::print("heading reset over [{:g}, {:g}] s: every segment takes the {}'s heading\n",
+               w.from_s, w.to_s, s.model.segments.front().name);
+  }
+  const bool correct = a.joint_heading == "on" || (a.joint_heading == "auto" && s.fusion == "6D");
+  if (correct) {
+    const auto rep = body::correct_joint_headings(s.model, seg);
+    for (std::size_t j = 0; j < rep.joints.size(); ++j)
+      fmt::print("joint heading correction {:<10} final {:+.1f} deg, largest {:.1f} deg\n",
+                 rep.joints[j], rep.final_deg[j], rep.max_abs_deg[j]);
+  }
+  return seg;
 }
 
 void run_calibrate(const SessionArgs& a) {
   const Session s = load_session(a);
   const auto nodes = body::match_nodes(s.model, s.nodes);
+  body::CalibrationOptions copt;
+  copt.common_heading = s.fusion == "9D";
+  copt.lowpass_hz = a.axis_cutoff_hz;
   body::BodyCalibration cal =
-      body::calibrate_static(s.model, nodes, parse_window(a.static_window, "--static"));
+      body::calibrate_static(s.model, nodes, parse_window(a.static_window, "--static"), copt);
   if (!a.functional_window.empty())
     body::calibrate_functional(s.model, nodes, parse_window(a.functional_window, "--functional"),
-                               cal);
+                               cal, copt);
+  body::require_complete(cal);
+  cal.fusion = s.fusion;
+  for (const auto& w : cal.warnings) fmt::print(stderr, "warning: {}\n", w);
   body::write_body_calibration(a.output, cal);
   if (a.store)
-    for (const auto& f : s.files) body::store_calibration(f, cal);
+    for (const auto& f : s.input.store_targets()) body::store_calibration(f, cal);
   for (const auto& seg : cal.segments)
-    fmt::print("{:<12} node {:<12} {}{}\n", seg.segment, seg.node,
-               seg.functional ? "static+functional" : "static",
-               seg.functional ? fmt::format(" (hinge share {:.3f}, {:.0f} deg/s)",
-                                            seg.functional_share, seg.functional_rate_dps)
-                              : "");
-  fmt::print("{} ({}){}\n", a.output, cal.method, a.store ? ", stored in every node file" : "");
+    fmt::print("{:<12} node {:<16} {}{}\n", seg.segment, seg.node, seg.frame_source,
+               seg.functional
+                   ? fmt::format(" (flexion {:.0f} deg/s, hinge fit {:.2f}, axis {:.0f} "
+                                 "deg from the long axis)",
+                                 seg.functional_rate_dps, seg.functional_share, seg.axis_angle_deg)
+                   : "");
+  fmt::print("{} ({}, {}){}\n", a.output, cal.method, cal.fusion,
+             a.store ? ", stored in the recording" : "");
 }
 
 void run_angles(const SessionArgs& a) {
   const Session s = load_session(a);
   const auto cal = session_calibration(a, s);
-  const auto seg = body::segment_orientations(s.model, cal, body::match_nodes(s.model, s.nodes));
+  const auto seg = session_segments(a, s, cal);
   const auto table = body::joint_angle_table(s.model, seg);
   body::write_joint_angles_csv(a.output, table);
   fmt::print("{}: {} channels x {} samples\n", a.output, table.channels.size(),
@@ -106,7 +161,7 @@ void run_angles(const SessionArgs& a) {
 void run_bvh(const SessionArgs& a) {
   const Session s = load_session(a);
   const auto cal = session_calibration(a, s);
-  const auto seg = body::segment_orientations(s.model, cal, body::match_nodes(s.model, s.nodes));
+  const auto seg = session_segments(a, s, cal);
   body::write_bvh(a.output, s.model, seg, a.decimate);
   fmt::print("{}: {} joints, {} frames at {:g} Hz\n", a.output, s.model.segments.size(),
              (seg.size() + static_cast<std::size_t>(a.decimate) - 1) /
@@ -120,7 +175,7 @@ void run_bvh(const SessionArgs& a) {
 void run_sto(const SessionArgs& a) {
   const Session s = load_session(a);
   const auto cal = session_calibration(a, s);
-  const auto seg = body::segment_orientations(s.model, cal, body::match_nodes(s.model, s.nodes));
+  const auto seg = session_segments(a, s, cal);
   io::OrientationTable t;
   t.rate_hz = seg.rate_hz;
   t.time_s = seg.time_s;
@@ -243,14 +298,36 @@ void run_eval(const EvalArgs& a) {
   fmt::print("(mount err: largest angle between estimated and true sensor-to-segment rotation)\n");
 }
 
+constexpr const char* kTimeNote =
+    "Times are seconds on the recording's own clock (its time_s, time_ns / 1e9, or sample / rate "
+    "from 0; a hub recording counts from its first tick).";
+
 void add_session_options(CLI::App* c, SessionArgs& a) {
   c->add_option("input", a.input,
-                "Session: base path of the node files (walk.hdf5 for walk_<node>.hdf5) or a "
-                "folder of <node>.hdf5")
+                "Recording: a multi-node HDF5 file (one group per node, e.g. qmt's "
+                "full_body_walk.hdf5), a hub recording, the base path of per-node files "
+                "(walk.hdf5 for walk_<node>.hdf5) or a folder of <node>.hdf5")
       ->required();
   c->add_option("--model", a.model, "Body model JSON")->capture_default_str();
+  c->add_option("--map", a.map,
+                "Node names: a map JSON (config/body/qmt_lower_body.map.json) or "
+                "MODEL_NODE=FILE_NODE,... (docs/body.md)");
   c->add_option("--filter", a.filter, "Orientation filter fusing each node")->capture_default_str();
-  c->add_flag("--no-mag", a.no_mag, "Fuse without the magnetometer (6D)");
+  c->add_flag("--no-mag", a.no_mag,
+              "Fuse without the magnetometer (6D); a recording without one is 6D anyway");
+}
+
+void add_output_options(CLI::App* c, SessionArgs& a) {
+  c->add_option("--calibration", a.calibration,
+                "Body calibration JSON (default: the one stored in the recording)");
+  c->add_option("--heading-reset", a.heading_reset,
+                "Heading reset over FROM:TO seconds (subject standing, facing forward): every "
+                "segment takes the root segment's heading");
+  c->add_option("--joint-heading", a.joint_heading,
+                "Continuous heading correction from the knee, ankle and elbow axes: on, off, "
+                "auto (on in 6D)")
+      ->check(CLI::IsMember({"on", "off", "auto"}))
+      ->capture_default_str();
 }
 
 }  // namespace
@@ -265,10 +342,17 @@ void add_body_command(CLI::App& app) {
       "calibrate", "Static (N-pose) and optional functional sensor-to-segment calibration");
   add_session_options(cal, *ca);
   cal->add_option("-o,--output", ca->output, "Calibration JSON to write")->required();
-  cal->add_option("--static", ca->static_window, "Static N-pose window FROM:TO, seconds")
+  cal->add_option("--static", ca->static_window,
+                  std::string("Static N-pose window FROM:TO, seconds; it must be a rest "
+                              "(checked). ") +
+                      kTimeNote)
       ->capture_default_str();
   cal->add_option("--functional", ca->functional_window,
-                  "Functional-movement window FROM:TO, seconds (hip swings, squats)");
+                  "Functional window FROM:TO, seconds: knee, ankle and elbow flexion (walking, "
+                  "squats, knee or elbow bends) for the joint axes (Seel et al. 2012)");
+  cal->add_option("--axis-cutoff", ca->axis_cutoff_hz,
+                  "Low-pass cut-off for the joint-axis fit, Hz (below the soft-tissue vibration)")
+      ->capture_default_str();
   cal->add_flag("--store", ca->store,
                 "Also store the calibration in every node file (attribute body_calibration_json)");
   cal->callback([ca] { run_calibrate(*ca); });
@@ -276,16 +360,14 @@ void add_body_command(CLI::App& app) {
   auto aa = std::make_shared<SessionArgs>();
   CLI::App* ang = body->add_subcommand("angles", "Joint angles (ISB) of every sample, as CSV");
   add_session_options(ang, *aa);
-  ang->add_option("--calibration", aa->calibration,
-                  "Body calibration JSON (default: the one stored in the recording)");
+  add_output_options(ang, *aa);
   ang->add_option("-o,--output", aa->output, "CSV to write")->required();
   ang->callback([aa] { run_angles(*aa); });
 
   auto ba = std::make_shared<SessionArgs>();
   CLI::App* bvh = body->add_subcommand("bvh", "BVH animation (Blender opens it)");
   add_session_options(bvh, *ba);
-  bvh->add_option("--calibration", ba->calibration,
-                  "Body calibration JSON (default: the one stored in the recording)");
+  add_output_options(bvh, *ba);
   bvh->add_option("-o,--output", ba->output, "BVH file to write")->required();
   bvh->add_option("--decimate", ba->decimate, "Write every N-th sample")
       ->check(CLI::PositiveNumber);
@@ -295,8 +377,7 @@ void add_body_command(CLI::App& app) {
   CLI::App* sto = body->add_subcommand(
       "sto", "OpenSim OpenSense orientations (.sto), one <segment>_imu column per segment");
   add_session_options(sto, *sa);
-  sto->add_option("--calibration", sa->calibration,
-                  "Body calibration JSON (default: the one stored in the recording)");
+  add_output_options(sto, *sa);
   sto->add_option("-o,--output", sa->output, ".sto file to write")->required();
   sto->callback([sa] { run_sto(*sa); });
 

@@ -1,10 +1,14 @@
 #include "mimu/body/calibration.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <numbers>
 
 namespace mimu::body {
@@ -49,11 +53,6 @@ Quatd frame_quat(const Vec3& x, const Vec3& y, const Vec3& z) {
   return math::quat_from_rotation_matrix<double>(r);
 }
 
-bool is_hinge(JointType t) {
-  return t == JointType::kHip || t == JointType::kKnee || t == JointType::kAnkle ||
-         t == JointType::kElbow;
-}
-
 }  // namespace
 
 Quatd BodyCalibration::segment_orientation(std::size_t i, const Quatd& q_sensor) const {
@@ -81,117 +80,458 @@ std::vector<const NodeSeries*> match_nodes(const BodyModel& model,
   return out;
 }
 
+namespace {
+
+// Rotation of segment i about the vertical that brings its anterior axis onto
+// `target` heading, at the node orientation q (the per-node heading of the
+// N-pose).
+double heading_offset_for(const Quatd& q_sensor, const Quatd& q_sis, double target) {
+  const Vec3 x = math::rotate<double>(math::quat_multiply<double>(q_sensor, q_sis), Vec3::UnitX());
+  return std::remainder(target - std::atan2(x.y(), x.x()), 2 * std::numbers::pi);
+}
+
+void reset_static_headings(const std::vector<const NodeSeries*>& nodes, BodyCalibration& cal) {
+  std::vector<Quatd> q;
+  for (const NodeSeries* n : nodes)
+    q.push_back(mean_quat(*n, window_span(*n, cal.static_window, "static")));
+  const Vec3 x0 = math::rotate<double>(
+      math::quat_multiply<double>(q[0], cal.segments[0].q_segment_in_sensor), Vec3::UnitX());
+  const double target = std::atan2(x0.y(), x0.x());
+  for (std::size_t i = 0; i < q.size(); ++i)
+    cal.segments[i].heading_offset_rad =
+        heading_offset_for(q[i], cal.segments[i].q_segment_in_sensor, target);
+}
+
+// Any unit vector perpendicular to y (the sensor axis most perpendicular to it,
+// made exactly so): a placeholder anterior axis until a functional one is found.
+Vec3 any_perpendicular(const Vec3& y) {
+  Vec3 best = Vec3::UnitX();
+  for (int a = 0; a < 3; ++a)
+    if (std::abs(y[a]) < std::abs(y.dot(best))) best = Vec3::Unit(a);
+  return (best - best.dot(y) * y).normalized();
+}
+
+Vec3 unit_from_angles(double phi, double theta) {
+  return {std::cos(phi) * std::cos(theta), std::cos(phi) * std::sin(theta), std::sin(phi)};
+}
+
+}  // namespace
+
+std::vector<Vec3> lowpass_zero_phase(const std::vector<Vec3>& x, double rate_hz, double cutoff_hz) {
+  if (x.size() < 3 || !(cutoff_hz > 0) || cutoff_hz >= 0.45 * rate_hz) return x;
+  // Bilinear second-order Butterworth (RBJ form, Q = 1/sqrt 2).
+  const double w0 = 2 * std::numbers::pi * cutoff_hz / rate_hz;
+  const double alpha = std::sin(w0) / std::sqrt(2.0), c = std::cos(w0), a0 = 1 + alpha;
+  const double b0 = (1 - c) / 2 / a0, b1 = (1 - c) / a0, b2 = b0;
+  const double a1 = -2 * c / a0, a2 = (1 - alpha) / a0;
+  auto pass = [&](std::vector<Vec3>& v) {
+    Vec3 x1 = v.front(), x2 = v.front(), y1 = v.front(), y2 = v.front();  // start at rest
+    for (Vec3& s : v) {
+      const Vec3 y = b0 * s + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2;
+      x2 = x1;
+      x1 = s;
+      y2 = y1;
+      y1 = y;
+      s = y;
+    }
+  };
+  std::vector<Vec3> v = x;
+  pass(v);
+  std::reverse(v.begin(), v.end());
+  pass(v);
+  std::reverse(v.begin(), v.end());
+  return v;
+}
+
+std::pair<Vec3, double> principal_axis(const std::vector<Vec3>& g) {
+  Mat3 m = Mat3::Zero();
+  for (const Vec3& v : g) m += v * v.transpose();
+  const Eigen::SelfAdjointEigenSolver<Mat3> eig(m);
+  const double sum = eig.eigenvalues().sum();
+  return {eig.eigenvectors().col(2).normalized(), sum > 0 ? eig.eigenvalues()[2] / sum : 0.0};
+}
+
+HingeFit fit_hinge_axis(const std::vector<Vec3>& g1, const std::vector<Vec3>& g2, const Vec3& s1,
+                        const Vec3& s2) {
+  const std::size_t n = std::min(g1.size(), g2.size());
+  // Residual e_k = |g1k x j1| - |g2k x j2| and its gradient in (phi1, theta1,
+  // phi2, theta2); d|g x j|/dj = (|g|^2 j - (g.j) g) / |g x j| for unit j.
+  auto cost = [&](const Eigen::Vector4d& p, Eigen::Matrix4d* jtj, Eigen::Vector4d* jte) {
+    const Vec3 j1 = unit_from_angles(p[0], p[1]), j2 = unit_from_angles(p[2], p[3]);
+    const Vec3 d1p(-std::sin(p[0]) * std::cos(p[1]), -std::sin(p[0]) * std::sin(p[1]),
+                   std::cos(p[0]));
+    const Vec3 d1t(-std::cos(p[0]) * std::sin(p[1]), std::cos(p[0]) * std::cos(p[1]), 0);
+    const Vec3 d2p(-std::sin(p[2]) * std::cos(p[3]), -std::sin(p[2]) * std::sin(p[3]),
+                   std::cos(p[2]));
+    const Vec3 d2t(-std::cos(p[2]) * std::sin(p[3]), std::cos(p[2]) * std::cos(p[3]), 0);
+    double sum = 0;
+    if (jtj != nullptr) {
+      jtj->setZero();
+      jte->setZero();
+    }
+    for (std::size_t k = 0; k < n; ++k) {
+      const double n1 = g1[k].cross(j1).norm(), n2 = g2[k].cross(j2).norm();
+      const double e = n1 - n2;
+      sum += e * e;
+      if (jtj == nullptr) continue;
+      const Vec3 de1 =
+          n1 > 1e-9 ? Vec3((g1[k].squaredNorm() * j1 - g1[k].dot(j1) * g1[k]) / n1) : Vec3::Zero();
+      const Vec3 de2 =
+          n2 > 1e-9 ? Vec3((g2[k].squaredNorm() * j2 - g2[k].dot(j2) * g2[k]) / n2) : Vec3::Zero();
+      const Eigen::Vector4d J(de1.dot(d1p), de1.dot(d1t), -de2.dot(d2p), -de2.dot(d2t));
+      *jtj += J * J.transpose();
+      *jte += J * e;
+    }
+    return sum;
+  };
+  HingeFit best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  {
+    Eigen::Vector4d p(std::asin(std::clamp(s1.z(), -1.0, 1.0)), std::atan2(s1.y(), s1.x()),
+                      std::asin(std::clamp(s2.z(), -1.0, 1.0)), std::atan2(s2.y(), s2.x()));
+    double lambda = 1e-3, c = cost(p, nullptr, nullptr);
+    for (int it = 0; it < 60; ++it) {
+      Eigen::Matrix4d jtj;
+      Eigen::Vector4d jte;
+      cost(p, &jtj, &jte);
+      bool improved = false;
+      for (int tries = 0; tries < 8 && !improved; ++tries) {
+        Eigen::Matrix4d a = jtj;
+        a.diagonal() *= 1 + lambda;
+        a.diagonal().array() += 1e-12;
+        const Eigen::Vector4d step = a.ldlt().solve(-jte);
+        const double cn = cost(p + step, nullptr, nullptr);
+        if (cn < c) {
+          const double rel = (c - cn) / std::max(c, 1e-30);
+          p += step;
+          c = cn;
+          lambda = std::max(lambda / 3, 1e-9);
+          improved = true;
+          if (rel < 1e-10) it = 1000;
+        } else {
+          lambda *= 10;
+        }
+      }
+      if (!improved) break;
+    }
+    if (c < best_cost) {
+      best_cost = c;
+      best.j1 = unit_from_angles(p[0], p[1]);
+      best.j2 = unit_from_angles(p[2], p[3]);
+    }
+  }
+  best.residual_dps = n > 0 ? std::sqrt(best_cost / static_cast<double>(n)) * kRadToDeg : 0;
+  return best;
+}
+
 BodyCalibration calibrate_static(const BodyModel& model,
-                                 const std::vector<const NodeSeries*>& nodes, TimeWindow window) {
+                                 const std::vector<const NodeSeries*>& nodes, TimeWindow window,
+                                 const CalibrationOptions& opt) {
   if (nodes.size() != model.segments.size())
     throw BodyError(fmt::format("calibrate_static: {} nodes for the {} segments of '{}'",
                                 nodes.size(), model.segments.size(), model.name));
   const std::size_t n = nodes.size();
-  std::vector<Vec3> up(n);
-  std::vector<Quatd> q(n);
-  Vec3 forward = Vec3::Zero();
-  for (std::size_t i = 0; i < n; ++i) {
-    const Span s = window_span(*nodes[i], window, "static");
-    const Vec3 f = mean_of(nodes[i]->acc, s);
-    if (f.norm() < 1.0)
-      throw BodyError(
-          fmt::format("node '{}': mean specific force {:.3f} m/s^2 in the static "
-                      "window: not a rest",
-                      nodes[i]->name, f.norm()));
-    up[i] = f.normalized();
-    q[i] = mean_quat(*nodes[i], s);
-    // The nominal anterior axis, made horizontal in ENU.
-    const Segment& seg = model.segments[i];
-    Vec3 a = math::rotate<double>(q[i], seg.node_anterior);
-    a.z() = 0;
-    if (a.norm() > 1e-3) forward += a.normalized();
-  }
-  if (forward.norm() < 1e-3)
-    throw BodyError(
-        "calibrate_static: the nodes' nominal anterior axes cancel out; check "
-        "node_axes in the model");
-  forward.normalize();
   BodyCalibration cal;
   cal.model = model.name;
   cal.method = "static";
   cal.static_window = window;
   for (std::size_t i = 0; i < n; ++i) {
-    const Vec3 y = up[i];
-    Vec3 x = math::rotate_inverse<double>(q[i], forward);
-    x -= x.dot(y) * y;
-    if (x.norm() < 1e-3)
-      throw BodyError(
-          fmt::format("node '{}': the forward direction is vertical in its frame", nodes[i]->name));
-    x.normalize();
+    const NodeSeries& node = *nodes[i];
+    const Segment& seg = model.segments[i];
+    const Span s = window_span(node, window, "static");
+    const Vec3 f = mean_of(node.acc, s);
+    double gyr2 = 0, acc2 = 0;
+    for (std::size_t k = s.begin; k < s.end; ++k) {
+      gyr2 += node.gyr[k].squaredNorm();
+      acc2 += (node.acc[k] - f).squaredNorm();
+    }
+    const double count = static_cast<double>(s.end - s.begin);
+    const double gyr_rms = std::sqrt(gyr2 / count) * kRadToDeg,
+                 acc_spread = std::sqrt(acc2 / count);
+    if (gyr_rms > opt.max_rest_gyro_dps || acc_spread > opt.max_rest_acc_spread || f.norm() < 5.0)
+      throw BodyError(fmt::format(
+          "static window [{:g}, {:g}] s is not a rest at node '{}' (segment '{}'): gyro RMS "
+          "{:.1f} deg/s (limit {:g}), accelerometer spread {:.2f} m/s^2 (limit {:g}), mean "
+          "specific force {:.2f} m/s^2; pick a window of quiet standing (--static FROM:TO)",
+          window.from_s, window.to_s, node.name, seg.name, gyr_rms, opt.max_rest_gyro_dps,
+          acc_spread, opt.max_rest_acc_spread, f.norm()));
+    const Vec3 y = f.normalized();
     SegmentCalibration sc;
-    sc.segment = model.segments[i].name;
-    sc.node = model.segments[i].node;
+    sc.segment = seg.name;
+    sc.node = seg.node;
+    Vec3 x;
+    if (seg.has_node_axes) {
+      x = seg.node_anterior - seg.node_anterior.dot(y) * y;
+      if (x.norm() < 0.2)
+        throw BodyError(fmt::format(
+            "{}: segment '{}': node_axes.anterior is {:.0f} deg from vertical in the static "
+            "pose: the nominal strapping does not fit node '{}' (check node_axes)",
+            model.source, seg.name,
+            std::acos(std::min(1.0, std::abs(seg.node_anterior.dot(y)))) * kRadToDeg, node.name));
+      x.normalize();
+      sc.frame_source = "nominal";
+      if (seg.node_superior.dot(y) < std::cos(45.0 / kRadToDeg))
+        cal.warnings.push_back(fmt::format(
+            "segment '{}': gravity is {:.0f} deg from node_axes.superior in the static pose",
+            seg.name, std::acos(std::clamp(seg.node_superior.dot(y), -1.0, 1.0)) * kRadToDeg));
+    } else {
+      x = any_perpendicular(y);
+      sc.frame_source = "gravity only";
+    }
     sc.q_segment_in_sensor = frame_quat(x, y, x.cross(y));
     cal.segments.push_back(sc);
   }
+  reset_static_headings(nodes, cal);
   return cal;
 }
 
+void require_complete(const BodyCalibration& cal) {
+  std::vector<std::string> open;
+  for (const auto& s : cal.segments)
+    if (s.frame_source == "gravity only") open.push_back(s.segment);
+  if (!open.empty())
+    throw BodyError(fmt::format(
+        "the anterior axis of segment(s) {} is unknown: they have no node_axes in the model "
+        "and no functional axis (give node_axes, or --functional FROM:TO over movement of "
+        "their hinge joints: knee, ankle, elbow)",
+        fmt::join(open, ", ")));
+}
+
 void calibrate_functional(const BodyModel& model, const std::vector<const NodeSeries*>& nodes,
-                          TimeWindow window, BodyCalibration& cal) {
+                          TimeWindow window, BodyCalibration& cal, const CalibrationOptions& opt) {
   const std::size_t n = nodes.size();
   if (n != model.segments.size() || cal.segments.size() != n)
     throw BodyError("calibrate_functional: nodes, model and calibration do not match");
   std::vector<Vec3> bias(n);
   for (std::size_t i = 0; i < n; ++i)
     bias[i] = mean_of(nodes[i]->gyr, window_span(*nodes[i], cal.static_window, "static"));
-  // Per segment: sum of w_rel w_rel^T and the sample count.
-  struct Scatter {
-    Mat3 sum = Mat3::Zero();
-    double count = 0;
-  };
-  std::vector<Scatter> scatter(n);
-  for (int c : model.joints()) {
+  std::vector<Vec3> z_axis(n, Vec3::Zero());  // functional z per segment, once found
+  std::vector<std::string> z_from(n);
+  // Knees and elbows first: their flexion fixes the absolute sign; ankles
+  // then take the shank's.
+  std::vector<int> order;
+  for (int pass = 0; pass < 2; ++pass)
+    for (int c : model.joints()) {
+      const JointType t = model.segments[static_cast<std::size_t>(c)].joint_type;
+      const bool first = t == JointType::kKnee || t == JointType::kElbow;
+      if ((pass == 0 && first) || (pass == 1 && t == JointType::kAnkle)) order.push_back(c);
+    }
+  for (int c : order) {
     const Segment& seg = model.segments[static_cast<std::size_t>(c)];
-    if (!is_hinge(seg.joint_type)) continue;
     const std::size_t ci = static_cast<std::size_t>(c), pi = static_cast<std::size_t>(seg.parent);
     const NodeSeries& child = *nodes[ci];
     const NodeSeries& parent = *nodes[pi];
     const Span s = window_span(child, window, "functional");
-    for (std::size_t k = s.begin; k < s.end && k < parent.size(); ++k) {
-      // Parent rate seen from the child's sensor frame.
-      const Quatd q_pc =
-          math::quat_multiply<double>(math::quat_conjugate<double>(child.quat[k]), parent.quat[k]);
-      const Vec3 w_child =
-          (child.gyr[k] - bias[ci]) - math::rotate<double>(q_pc, Vec3(parent.gyr[k] - bias[pi]));
-      const Vec3 w_parent = math::rotate_inverse<double>(q_pc, w_child);
-      scatter[ci].sum += w_child * w_child.transpose();
-      scatter[pi].sum += w_parent * w_parent.transpose();
-      scatter[ci].count += 1;
-      scatter[pi].count += 1;
+    const std::size_t end = std::min(s.end, parent.size());
+    if (end <= s.begin + 10) continue;
+    std::vector<Vec3> g1, g2;
+    for (std::size_t k = s.begin; k < end; ++k) {
+      g1.push_back(parent.gyr[k] - bias[pi]);
+      g2.push_back(child.gyr[k] - bias[ci]);
+    }
+    g1 = lowpass_zero_phase(g1, child.rate_hz, opt.lowpass_hz);
+    g2 = lowpass_zero_phase(g2, child.rate_hz, opt.lowpass_hz);
+    // Band-limited: about 100 Hz is plenty for the fit.
+    const std::size_t stride =
+        std::max<std::size_t>(1, static_cast<std::size_t>(child.rate_hz / 100.0));
+    if (stride > 1) {
+      std::vector<Vec3> d1, d2;
+      for (std::size_t k = 0; k < g1.size(); k += stride) {
+        d1.push_back(g1[k]);
+        d2.push_back(g2[k]);
+      }
+      g1.swap(d1);
+      g2.swap(d2);
+    }
+    // Start from each segment's principal rate axis (in gait and in
+    // knee or elbow bends the segments turn mostly about their flexion axis).
+    const Vec3 pc1 = principal_axis(g1).first, pc2 = principal_axis(g2).first;
+    HingeFit fit;
+    if (seg.joint_type == JointType::kAnkle) {
+      // The ankle is no clean hinge (its axis is oblique, the foot also
+      // inverts): the foot's own principal axis is steadier than the fit.
+      fit.j1 = pc1;
+      fit.j2 = pc2;
+      double e = 0;
+      for (std::size_t k = 0; k < g1.size(); ++k) {
+        const double d = g1[k].cross(pc1).norm() - g2[k].cross(pc2).norm();
+        e += d * d;
+      }
+      fit.residual_dps = std::sqrt(e / static_cast<double>(g1.size())) * kRadToDeg;
+    } else {
+      fit = fit_hinge_axis(g1, g2, pc1, pc2);
+    }
+    // Relative sign. Knee and elbow: the joint bends one way, so of the four
+    // sign pairs the right one gives a flexion (from the segments' tilts
+    // about the axis, heading-free) that stays above about zero and reaches
+    // far: largest P95 - |P5|. Ankle: the foot swings with the shank, so the
+    // two axis rates correlate positively.
+    const Mat3 rp0 = math::rotation_matrix<double>(cal.segments[pi].q_segment_in_sensor);
+    const Mat3 rc0 = math::rotation_matrix<double>(cal.segments[ci].q_segment_in_sensor);
+    auto tilt = [](const Quatd& q, const Mat3& r, const Vec3& z) {
+      const Vec3 up = math::rotate_inverse<double>(q, Vec3::UnitZ());
+      Vec3 y = r.col(1) - r.col(1).dot(z) * z;
+      y.normalize();
+      const Vec3 x = y.cross(z);
+      return std::atan2(up.dot(x), up.dot(y));
+    };
+    const double k_sign = seg.joint_type == JointType::kKnee ? -1 : 1;
+    double abs_sign_hint = 0;  // +1: keep both, -1: flip both (knee/elbow)
+    if (seg.joint_type == JointType::kAnkle) {
+      double c12 = 0;
+      for (std::size_t k = 0; k < g1.size(); ++k) c12 += fit.j1.dot(g1[k]) * fit.j2.dot(g2[k]);
+      if (c12 < 0) fit.j2 = -fit.j2;
+    } else {
+      std::vector<double> ap, ac;
+      for (std::size_t k = s.begin; k < end; k += stride) {
+        ap.push_back(tilt(parent.quat[k], rp0, fit.j1));
+        ac.push_back(tilt(child.quat[k], rc0, fit.j2));
+      }
+      double best = -1e9;
+      int best_sp = 1, best_sc = 1;
+      for (int sp : {1, -1})
+        for (int sc : {1, -1}) {
+          std::vector<double> f(ap.size());
+          for (std::size_t k = 0; k < ap.size(); ++k)
+            f[k] = k_sign * (sc * ac[k] - sp * ap[k]) * kRadToDeg;
+          std::sort(f.begin(), f.end());
+          const double p5 = f[f.size() / 20], p95 = f[f.size() * 19 / 20];
+          const double score = p95 - std::abs(p5);
+          if (score > best) {
+            best = score;
+            best_sp = sp;
+            best_sc = sc;
+          }
+        }
+      if (best_sp != best_sc) fit.j2 = -fit.j2;
+      abs_sign_hint = best_sp;
+    }
+    double rate2 = 0;
+    for (std::size_t k = 0; k < g1.size(); ++k) {
+      const double r = fit.j2.dot(g2[k]) - fit.j1.dot(g1[k]);
+      rate2 += r * r;
+    }
+    const double rate_dps = std::sqrt(rate2 / static_cast<double>(g1.size())) * kRadToDeg;
+    const double share = 1 - std::pow(fit.residual_dps / std::max(rate_dps, 1e-9), 2);
+    // Absolute sign: the nominal strapping where there is one, else the
+    // one-way bending above (knee and elbow), else the shank's (ankle).
+    double sign = 0;
+    if (z_axis[pi].norm() > 0) {
+      sign = fit.j1.dot(z_axis[pi]) >= 0 ? 1 : -1;
+    } else if (seg.joint_type != JointType::kAnkle) {
+      const bool have_nominal = model.segments[pi].has_node_axes || seg.has_node_axes;
+      if (have_nominal) {
+        const Vec3 zn =
+            model.segments[pi].has_node_axes
+                ? Vec3(model.segments[pi].node_anterior.cross(model.segments[pi].node_superior))
+                : Vec3(seg.node_anterior.cross(seg.node_superior));
+        const Vec3 j = model.segments[pi].has_node_axes ? fit.j1 : fit.j2;
+        sign = j.dot(zn) >= 0 ? 1 : -1;
+      } else {
+        sign = abs_sign_hint;
+      }
+    } else if (model.segments[pi].has_node_axes || seg.has_node_axes) {
+      const Vec3 zn =
+          seg.has_node_axes
+              ? Vec3(seg.node_anterior.cross(seg.node_superior))
+              : Vec3(model.segments[pi].node_anterior.cross(model.segments[pi].node_superior));
+      const Vec3 j = seg.has_node_axes ? fit.j2 : fit.j1;
+      sign = j.dot(zn) >= 0 ? 1 : -1;
+    }
+    if (sign == 0) {
+      cal.warnings.push_back(fmt::format(
+          "joint '{}': no sign for the functional axis (the parent's axis is unknown and there "
+          "are no node_axes); skipped",
+          seg.joint));
+      continue;
+    }
+    fit.j1 *= sign;
+    fit.j2 *= sign;
+    // Checks, per segment.
+    const std::string what = fmt::format("joint '{}'", seg.joint);
+    if (rate_dps < opt.min_excitation_dps) {
+      const std::string msg = fmt::format(
+          "{}: too little flexion in the functional window [{:g}, {:g}] s: {:.1f} deg/s RMS "
+          "(below {:g} Hz; at least {:g} needed)",
+          what, window.from_s, window.to_s, rate_dps, opt.lowpass_hz, opt.min_excitation_dps);
+      if (!model.segments[pi].has_node_axes || !seg.has_node_axes) throw BodyError(msg);
+      cal.warnings.push_back(msg + "; the nominal frames are kept");
+      continue;
+    }
+    if (fit.residual_dps > opt.warn_residual_ratio * rate_dps)
+      cal.warnings.push_back(
+          fmt::format("{}: poor hinge fit, residual {:.1f} deg/s for {:.1f} deg/s of flexion", what,
+                      fit.residual_dps, rate_dps));
+    const std::pair<std::size_t, Vec3> parts[] = {{pi, fit.j1}, {ci, fit.j2}};
+    for (const auto& [i, j] : parts) {
+      SegmentCalibration& sc = cal.segments[i];
+      if (z_axis[i].norm() > 0) continue;  // a knee's shank axis beats the ankle's
+      const Mat3 r = math::rotation_matrix<double>(sc.q_segment_in_sensor);
+      const double angle = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * kRadToDeg;
+      if (angle < opt.min_axis_angle_deg)
+        throw BodyError(fmt::format(
+            "{}: the functional axis on segment '{}' is only {:.0f} deg from its long axis "
+            "(at least {:g} expected; residual {:.1f} deg/s, flexion {:.1f} deg/s): the window "
+            "[{:g}, {:g}] s has no clean flexion of this joint",
+            what, sc.segment, angle, opt.min_axis_angle_deg, fit.residual_dps, rate_dps,
+            window.from_s, window.to_s));
+      if (angle < opt.warn_axis_angle_deg)
+        cal.warnings.push_back(
+            fmt::format("{}: the functional axis on segment '{}' is {:.0f} deg "
+                        "from its long axis",
+                        what, sc.segment, angle));
+      Vec3 y = r.col(1) - r.col(1).dot(j) * j;
+      y.normalize();
+      sc.q_segment_in_sensor = frame_quat(y.cross(j), y, j);
+      sc.functional = true;
+      sc.functional_share = share;
+      sc.functional_rate_dps = rate_dps;
+      sc.axis_angle_deg = angle;
+      sc.frame_source = fmt::format("functional ({})", seg.joint);
+      z_axis[i] = j;
     }
   }
-  constexpr double kMinRateDps = 5.0;  // below this, a hinge axis is mostly noise
-  for (std::size_t i = 0; i < n; ++i) {
-    SegmentCalibration& sc = cal.segments[i];
-    if (scatter[i].count == 0) continue;
-    const Mat3 m = scatter[i].sum / scatter[i].count;
-    sc.functional_rate_dps = std::sqrt(m.trace()) * kRadToDeg;
-    if (sc.functional_rate_dps < kMinRateDps) continue;
-    const Eigen::SelfAdjointEigenSolver<Mat3> eig(m);
-    Vec3 z = eig.eigenvectors().col(2).normalized();
-    sc.functional_share = eig.eigenvalues()[2] / eig.eigenvalues().sum();
-    const Mat3 r = math::rotation_matrix<double>(sc.q_segment_in_sensor);
-    if (z.dot(r.col(2)) < 0) z = -z;
-    Vec3 y = r.col(1) - r.col(1).dot(z) * z;
-    if (y.norm() < 1e-3) continue;  // the hinge axis is vertical: keep the static frame
-    y.normalize();
-    sc.q_segment_in_sensor = frame_quat(y.cross(z), y, z);
-    sc.functional = true;
+  if (opt.common_heading) {
+    std::vector<Quatd> q;
+    for (const NodeSeries* nd : nodes)
+      q.push_back(mean_quat(*nd, window_span(*nd, cal.static_window, "static")));
+    const std::vector<Vec3> found = z_axis;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (found[i].norm() > 0) continue;
+      Vec3 sum = Vec3::Zero();
+      std::vector<std::string> from;
+      for (std::size_t j = 0; j < n; ++j) {
+        const bool neighbour = model.segments[j].parent == static_cast<int>(i) ||
+                               model.segments[i].parent == static_cast<int>(j);
+        if (!neighbour || found[j].norm() == 0) continue;
+        // z_j in ENU, then in node i's frame.
+        sum += math::rotate_inverse<double>(q[i], math::rotate<double>(q[j], found[j]));
+        from.push_back(model.segments[j].name);
+      }
+      if (from.empty()) continue;
+      SegmentCalibration& sc = cal.segments[i];
+      const Mat3 r = math::rotation_matrix<double>(sc.q_segment_in_sensor);
+      const Vec3 j = sum.normalized();
+      Vec3 y = r.col(1) - r.col(1).dot(j) * j;
+      if (y.norm() < 0.5) continue;
+      y.normalize();
+      sc.q_segment_in_sensor = frame_quat(y.cross(j), y, j);
+      sc.functional = true;
+      sc.axis_angle_deg = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * kRadToDeg;
+      sc.frame_source =
+          fmt::format("functional (from {} through the N-pose)", fmt::join(from, ", "));
+    }
   }
   cal.method = "static+functional";
   cal.functional_window = window;
+  reset_static_headings(nodes, cal);
 }
 
 json to_json(const BodyCalibration& cal) {
   json j;
   j["model"] = cal.model;
   j["method"] = cal.method;
+  if (!cal.fusion.empty()) j["fusion"] = cal.fusion;
   j["static_window_s"] = {cal.static_window.from_s, cal.static_window.to_s};
   if (cal.functional_window)
     j["functional_window_s"] = {cal.functional_window->from_s, cal.functional_window->to_s};
@@ -204,6 +544,8 @@ json to_json(const BodyCalibration& cal) {
     e["q_segment_in_sensor"] = {q[0], q[1], q[2], q[3]};
     e["heading_offset_deg"] = s.heading_offset_rad * kRadToDeg;
     e["functional"] = s.functional;
+    if (!s.frame_source.empty()) e["frame_source"] = s.frame_source;
+    if (s.functional) e["axis_to_long_axis_deg"] = s.axis_angle_deg;
     if (s.functional_rate_dps > 0) {
       e["functional_share"] = s.functional_share;
       e["functional_rate_dps"] = s.functional_rate_dps;
@@ -236,6 +578,7 @@ BodyCalibration calibration_from_json(const json& j, const std::string& source,
   BodyCalibration cal;
   cal.model = string(j, "", "model");
   cal.method = string(j, "", "method");
+  if (j.contains("fusion")) cal.fusion = string(j, "", "fusion");
   if (cal.method != "static" && cal.method != "static+functional")
     fail("method", fmt::format("'{}' is not static or static+functional", cal.method));
   if (!j.contains("static_window_s")) fail("static_window_s", "missing (it is required)");
@@ -268,6 +611,9 @@ BodyCalibration calibration_from_json(const json& j, const std::string& source,
       if (!e.at("functional").is_boolean()) fail(w + "functional", "expected true or false");
       s.functional = e.at("functional").get<bool>();
     }
+    if (e.contains("frame_source")) s.frame_source = string(e, w, "frame_source");
+    if (e.contains("axis_to_long_axis_deg"))
+      s.axis_angle_deg = number(e.at("axis_to_long_axis_deg"), w + "axis_to_long_axis_deg");
     if (e.contains("functional_share"))
       s.functional_share = number(e.at("functional_share"), w + "functional_share");
     if (e.contains("functional_rate_dps"))

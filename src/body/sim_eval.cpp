@@ -98,6 +98,7 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
     ro.filter = opt.filter;
     ro.calibration = out.calibration;
     ro.use_magnetometer = opt.use_magnetometer;
+    s.magnetometer = opt.use_magnetometer;
     s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
     const Quatd mount = sc.nodes[index[i]].mount;
     const Quatd q_c =
@@ -121,6 +122,7 @@ void refuse_session(SimSession& s, const std::string& filter, bool use_magnetome
     ro.filter = filter;
     ro.calibration = s.sensor_calibrations[i];
     ro.use_magnetometer = use_magnetometer;
+    s.magnetometer = use_magnetometer;
     s.nodes[i] = fuse_node(s.recordings[i], s.model.segments[i].node, ro);
   });
 }
@@ -134,8 +136,10 @@ const ChannelError* SessionEvaluation::find(const std::string& channel) const {
 SessionEvaluation evaluate_session(const SimSession& s, bool functional) {
   const auto nodes = match_nodes(s.model, s.nodes);
   SessionEvaluation ev;
-  ev.calibration = calibrate_static(s.model, nodes, s.static_window);
-  if (functional) calibrate_functional(s.model, nodes, s.functional_window, ev.calibration);
+  CalibrationOptions copt;
+  copt.common_heading = s.magnetometer;
+  ev.calibration = calibrate_static(s.model, nodes, s.static_window, copt);
+  if (functional) calibrate_functional(s.model, nodes, s.functional_window, ev.calibration, copt);
   const auto est_seg = segment_orientations(s.model, ev.calibration, nodes);
   ev.estimate = joint_angle_table(s.model, est_seg);
   ev.truth = joint_angle_table(s.model, s.truth);

@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -43,6 +45,15 @@ class Reader {
       v[static_cast<Eigen::Index>(i)] = j[i].get<double>();
     }
     return v;
+  }
+
+  // A sensor axis "+x".."-z" or any vector [x, y, z] (normalised).
+  Eigen::Vector3d direction(const json& obj, const std::string& where, const char* key) const {
+    if (!obj.contains(key)) fail(where + "." + key, "missing (it is required)");
+    if (obj.at(key).is_string()) return axis(obj, where, key);
+    const Eigen::Vector3d v = vec3(obj.at(key), where + "." + key);
+    if (v.norm() < 1e-6) fail(where + "." + key, "a zero vector has no direction");
+    return v.normalized();
   }
 
   // "+x", "-y", ... -> the unit vector along that sensor axis.
@@ -164,13 +175,43 @@ BodyModel parse_body_model(const json& j, const std::string& source) {
     if (!s.contains("offset_m")) r.fail(w + ".offset_m", "missing (it is required)");
     seg.offset_m = r.vec3(s.at("offset_m"), w + ".offset_m");
     if (s.contains("end_m")) seg.end_m = r.vec3(s.at("end_m"), w + ".end_m");
-    if (!s.contains("node_axes")) r.fail(w + ".node_axes", "missing (it is required)");
-    const json& ax = s.at("node_axes");
-    r.keys(ax, w + ".node_axes", {"anterior", "superior"});
-    seg.node_anterior = r.axis(ax, w + ".node_axes", "anterior");
-    seg.node_superior = r.axis(ax, w + ".node_axes", "superior");
-    if (std::abs(seg.node_anterior.dot(seg.node_superior)) > 0.5)
-      r.fail(w + ".node_axes", "anterior and superior must be different sensor axes");
+    if (s.contains("node_axes")) {
+      const json& ax = s.at("node_axes");
+      const std::string wa = w + ".node_axes";
+      if (ax.is_object() && ax.contains("q_segment_in_sensor")) {
+        r.keys(ax, wa, {"q_segment_in_sensor"});
+        const json& q = ax.at("q_segment_in_sensor");
+        if (!q.is_array() || q.size() != 4)
+          r.fail(wa + ".q_segment_in_sensor", "expected [w, x, y, z]");
+        Eigen::Vector4d v;
+        for (std::size_t c = 0; c < 4; ++c) {
+          if (!q[c].is_number() || !std::isfinite(q[c].get<double>()))
+            r.fail(fmt::format("{}.q_segment_in_sensor[{}]", wa, c), "expected a finite number");
+          v[static_cast<Eigen::Index>(c)] = q[c].get<double>();
+        }
+        if (std::abs(v.norm() - 1.0) > 1e-3)
+          r.fail(wa + ".q_segment_in_sensor",
+                 fmt::format("not a unit quaternion (norm {:.6f})", v.norm()));
+        v.normalize();
+        const Eigen::Quaterniond eq(v[0], v[1], v[2], v[3]);
+        const Eigen::Matrix3d rm = eq.toRotationMatrix();
+        seg.node_anterior = rm.col(0);
+        seg.node_superior = rm.col(1);
+      } else {
+        r.keys(ax, wa, {"anterior", "superior"});
+        seg.node_anterior = r.direction(ax, wa, "anterior");
+        seg.node_superior = r.direction(ax, wa, "superior");
+        const double c = seg.node_anterior.dot(seg.node_superior);
+        if (std::abs(c) > 0.5)
+          r.fail(wa, fmt::format("anterior and superior are {:.0f} deg apart; they must be "
+                                 "roughly perpendicular (the superior one is made exactly so)",
+                                 std::acos(std::clamp(c, -1.0, 1.0)) * 180 / 3.14159265358979));
+        seg.node_anterior =
+            (seg.node_anterior - seg.node_anterior.dot(seg.node_superior) * seg.node_superior)
+                .normalized();
+      }
+      seg.has_node_axes = true;
+    }
     m.segments.push_back(std::move(seg));
   }
   return m;

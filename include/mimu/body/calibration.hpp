@@ -1,22 +1,35 @@
 // Sensor-to-segment calibration: where each segment's ISB frame sits in its
-// node's sensor frame.
+// node's sensor frame, and each segment's heading.
 //
-// Static (N-pose): while the subject stands still, gravity gives each
-// segment's superior axis in its node's frame (the mean accelerometer
-// direction), and every segment faces the same way: the subject's forward
-// direction, taken as the mean over all nodes of the nominal anterior axis
-// (the model's node_axes) in ENU, brought into each node's frame through its
-// fused orientation. Like a commercial suit it relies on the nodes' headings
-// agreeing (one magnetic frame), and on the nominal strapping only through
-// that mean.
+// Static (N-pose): while the subject stands still (checked: gyro RMS and the
+// accelerometer's spread), gravity gives each segment's superior axis y in
+// its node's frame. The anterior axis comes from the segment's own nominal
+// strapping (node_axes, any rotation) made perpendicular to y, or, without
+// one, from the functional calibration. Each segment's heading is its own:
+// in the N-pose every segment faces the same way, so each gets a heading
+// offset that turns its anterior axis onto the root segment's heading. In 6D
+// every node's filter has its own heading, and that offset is what makes
+// them agree; in 9D it removes the strapping's yaw error.
 //
-// Functional: during hinge movements (hip flexion swings, squats, knee bends)
-// the angular velocity of a segment relative to its neighbour turns about the
-// joint's flexion axis, which is each segment's medio-lateral z axis. Its
-// principal direction (largest eigenvector of sum w w^T over the window,
-// hips, knees, ankles and elbows pooled per segment) replaces z; the static
-// superior axis is then made orthogonal to it, and x = y x z. Segments with
-// too little relative motion keep their static frame.
+// Functional (Seel, Schauer, Raisch 2012, "Joint axis and position
+// estimation from inertial measurement data by exploiting kinematic
+// constraints", IEEE CCA, doi:10.1109/ICCA.2012.6402292): for a hinge joint
+// the components of both segments' angular rates perpendicular to the joint
+// axis have the same length, |g1 x j1| = |g2 x j2|, whatever the
+// orientations; j1 and j2 (the axis in each sensor frame) are the
+// least-squares solution (Gauss-Newton on two spherical angles each). This
+// needs no heading, so it works in 6D. The rates are low-passed first (zero
+// phase, CalibrationOptions::lowpass_hz): the straps and soft tissue vibrate
+// about the segments' long axes at 8-20 Hz with several times the flexion
+// rate, which would otherwise pull the axis onto the long axis. The knee's
+// axis gives z of thigh and shank, the ankle's the foot's, the elbow's the
+// upper arm's and forearm's. The two signs are made to agree by the axis'
+// elevation above the horizontal, the same line seen from both segments;
+// the absolute sign from node_axes, else from the joint flexing one way
+// (mean flexion over the window positive). Checks: the axis at least
+// min_axis_angle_deg from the segment's long axis, enough excitation, a fit
+// residual small against the rate; failing ones refuse (BodyError naming the
+// segment and the numbers) or, where node_axes can stand in, warn.
 #pragma once
 
 #include <optional>
@@ -43,8 +56,10 @@ struct SegmentCalibration {
   /// the left of the segment's orientation, rad.
   double heading_offset_rad = 0;
   bool functional = false;         // z from the functional movements
-  double functional_share = 0;     // eigenvalue share of the principal axis (1: a pure hinge)
-  double functional_rate_dps = 0;  // RMS relative rate over the window
+  double functional_share = 0;     // 1 - (residual / rate)^2 of the hinge fit (1: a pure hinge)
+  double functional_rate_dps = 0;  // RMS flexion rate (low-passed) over the window
+  double axis_angle_deg = 0;       // between the functional axis and the static long axis
+  std::string frame_source;        // "nominal", "functional (knee_r)", ...
 };
 
 struct BodyCalibration {
@@ -53,6 +68,8 @@ struct BodyCalibration {
   TimeWindow static_window;
   std::optional<TimeWindow> functional_window;
   std::vector<SegmentCalibration> segments;  // model order
+  std::string fusion;                        // "6D" or "9D" (empty: not recorded)
+  std::vector<std::string> warnings;         // checks that passed only just (not stored)
 
   /// Orientation of segment `i` from its node's orientation.
   Quatd segment_orientation(std::size_t i, const Quatd& q_sensor) const;
@@ -63,15 +80,65 @@ struct BodyCalibration {
 std::vector<const NodeSeries*> match_nodes(const BodyModel& model,
                                            const std::vector<NodeSeries>& nodes);
 
-/// Static N-pose calibration over the window (seconds of each node's
-/// time_s). `nodes` in model order (match_nodes).
-BodyCalibration calibrate_static(const BodyModel& model,
-                                 const std::vector<const NodeSeries*>& nodes, TimeWindow window);
+struct CalibrationOptions {
+  /// Rest check of the static window: RMS gyro norm (deg/s) and RMS
+  /// distance of the accelerometer from its mean (m/s^2). Quiet standing
+  /// sways at 1-3 deg/s and 0.05 m/s^2; a sit-to-stand is 30+ deg/s.
+  double max_rest_gyro_dps = 10.0;
+  double max_rest_acc_spread = 0.5;
+  /// Low-pass cut-off for the functional rates, Hz: gait's flexion rate sits
+  /// below it, soft-tissue vibration (8-20 Hz) above.
+  double lowpass_hz = 2.0;
+  double min_excitation_dps = 20.0;   // RMS flexion rate the hinge fit needs
+  double min_axis_angle_deg = 60.0;   // refuse an axis this close to the long axis
+  double warn_axis_angle_deg = 75.0;  // warn below this
+  double warn_residual_ratio = 0.6;   // warn when residual / rate exceeds it
+  /// The nodes share one heading (9D, undisturbed): a segment without a
+  /// hinge (pelvis, thorax) then takes z from its neighbours' functional
+  /// axes through the N-pose, where all segment frames are parallel. In 6D
+  /// the nodes' headings are unrelated and this is not possible.
+  bool common_heading = false;
+};
 
-/// Refines `cal` with the functional movements in `window`; the static
-/// window's mean gyro reading is taken as each node's bias.
+/// Static N-pose calibration over the window (seconds of each node's
+/// time_s). `nodes` in model order (match_nodes). BodyError naming the node,
+/// the segment and the measured motion when the window is not a rest, or a
+/// segment without node_axes (then only calibrate_functional can finish it:
+/// its frame is marked frame_source "gravity only").
+BodyCalibration calibrate_static(const BodyModel& model,
+                                 const std::vector<const NodeSeries*>& nodes, TimeWindow window,
+                                 const CalibrationOptions& opt = {});
+
+/// Refines `cal` with the functional movements in `window` (Seel et al.
+/// 2012, above); the static window's mean gyro reading is taken as each
+/// node's bias. Re-does the static heading offsets with the new frames.
 void calibrate_functional(const BodyModel& model, const std::vector<const NodeSeries*>& nodes,
-                          TimeWindow window, BodyCalibration& cal);
+                          TimeWindow window, BodyCalibration& cal,
+                          const CalibrationOptions& opt = {});
+
+/// BodyError naming every segment whose anterior axis is still unknown (no
+/// node_axes and no functional axis).
+void require_complete(const BodyCalibration& cal);
+
+/// Zero-phase low-pass (second-order Butterworth run forward and backward)
+/// of a 3-axis series sampled at rate_hz.
+std::vector<Eigen::Vector3d> lowpass_zero_phase(const std::vector<Eigen::Vector3d>& x,
+                                                double rate_hz, double cutoff_hz);
+
+struct HingeFit {
+  Eigen::Vector3d j1, j2;   // unit axis in each sensor frame (signs not yet aligned)
+  double residual_dps = 0;  // RMS of |g1 x j1| - |g2 x j2|
+};
+/// Seel et al. 2012 hinge-axis fit on two rate series (rad/s, same length),
+/// Levenberg-Marquardt from the starting axes s1, s2 (the local minimum
+/// nearest to them: the cost has several).
+HingeFit fit_hinge_axis(const std::vector<Eigen::Vector3d>& g1,
+                        const std::vector<Eigen::Vector3d>& g2, const Eigen::Vector3d& s1,
+                        const Eigen::Vector3d& s2);
+
+/// Principal axis of a rate series (largest eigenvector of sum g g^T) and its
+/// eigenvalue share.
+std::pair<Eigen::Vector3d, double> principal_axis(const std::vector<Eigen::Vector3d>& g);
 
 nlohmann::json to_json(const BodyCalibration& cal);
 /// Parses a calibration document; BodyError "<source>: field '<path>': ...".

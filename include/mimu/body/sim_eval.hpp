@@ -31,6 +31,7 @@ struct SimSession {
   double gait_start_s = 0, full_gait_s = 0, duration_s = 0;
   TimeWindow static_window, functional_window;
   std::vector<NodeSeries> nodes;          // fused, model order
+  bool magnetometer = true;               // fused in 9D
   std::vector<io::Recording> recordings;  // raw readings, model order
   std::vector<sensor::NodeCalibration> sensor_calibrations;
   SegmentOrientationTable truth;               // true segment orientations (ISB frames)

@@ -40,10 +40,14 @@ struct Segment {
   Eigen::Vector3d offset_m = Eigen::Vector3d::Zero();
   std::optional<Eigen::Vector3d> end_m;  // end of a leaf segment, in its own frame
   std::string node;                      // name of the node strapped to it
-  /// Nominal strapping: the segment's anterior and superior directions in
-  /// the node's sensor frame (unit vectors along a sensor axis, from
-  /// "+x".."-z"); only the static calibration's common heading uses them.
-  Eigen::Vector3d node_anterior = Eigen::Vector3d::UnitX();
+  /// Nominal strapping, optional (`node_axes`): the segment's anterior and
+  /// superior directions in the node's sensor frame, from sensor axes
+  /// ("+x".."-z"), any two vectors, or a quaternion q_segment_in_sensor. The
+  /// calibration takes from it only what gravity and the functional axes
+  /// leave open: the anterior direction of a segment without a hinge, and
+  /// the sign of a functional axis.
+  bool has_node_axes = false;
+  Eigen::Vector3d node_anterior = Eigen::Vector3d::UnitX();  // unit, perpendicular to superior
   Eigen::Vector3d node_superior = Eigen::Vector3d::UnitY();
 };
 

@@ -1,0 +1,292 @@
+// The body chain on a real person: the qmt full-body recording (16 IMUs,
+// gyroscope + accelerometer, 100 Hz; ../shared/data/qmt/README.md), 6D, with
+// nothing but `mimu body` commands and the shipped qmt node maps. Checks the
+// physiological behaviour the README describes (there is no optical
+// reference) and the automatic segment frames against qmt's hand-tuned ones.
+// Skipped when the data is absent.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <sstream>
+
+#include "mimu/body/calibration.hpp"
+#include "mimu/math/quaternion.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliResult {
+  int status;
+  std::string output;
+};
+
+CliResult run(const std::string& args) {
+  const std::string cmd = std::string(MIMU_CLI_PATH) + " " + args + " 2>&1";
+  std::unique_ptr<FILE, int (*)(FILE*)> p(popen(cmd.c_str(), "r"), pclose);
+  std::string out;
+  char buf[512];
+  while (std::fgets(buf, sizeof buf, p.get()) != nullptr) out += buf;
+  return {pclose(p.release()), out};
+}
+
+const fs::path kData = fs::path(MIMU_SOURCE_DIR) / ".." / "shared" / "data" / "qmt";
+const std::string kSource = MIMU_SOURCE_DIR;
+
+struct Csv {
+  std::vector<std::string> names;
+  std::vector<std::vector<double>> cols;
+  const std::vector<double>& col(const std::string& n) const {
+    for (std::size_t i = 0; i < names.size(); ++i)
+      if (names[i] == n) return cols[i];
+    throw std::runtime_error("no column " + n);
+  }
+};
+
+Csv read_csv(const fs::path& p) {
+  Csv c;
+  std::ifstream in(p);
+  std::string line, cell;
+  std::getline(in, line);
+  std::stringstream h(line);
+  while (std::getline(h, cell, ',')) c.names.push_back(cell);
+  c.cols.resize(c.names.size());
+  while (std::getline(in, line)) {
+    std::stringstream r(line);
+    for (std::size_t i = 0; i < c.names.size() && std::getline(r, cell, ','); ++i)
+      c.cols[i].push_back(std::stod(cell));
+  }
+  return c;
+}
+
+// Fraction of samples in [from, to) s with |v| <= limit.
+double share_within(const Csv& c, const std::string& ch, double limit,
+                    const std::vector<std::pair<double, double>>& spans) {
+  const auto& t = c.col("time_s");
+  const auto& v = c.col(ch);
+  std::size_t in = 0, n = 0;
+  for (std::size_t k = 0; k < t.size(); ++k)
+    for (const auto& [a, b] : spans)
+      if (t[k] >= a && t[k] < b) {
+        ++n;
+        if (std::abs(v[k]) <= limit) ++in;
+      }
+  return n == 0 ? 0.0 : static_cast<double>(in) / static_cast<double>(n);
+}
+
+double mean_over(const Csv& c, const std::string& ch, double a, double b) {
+  const auto& t = c.col("time_s");
+  const auto& v = c.col(ch);
+  double s = 0;
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < t.size(); ++k)
+    if (t[k] >= a && t[k] < b) {
+      s += v[k];
+      ++n;
+    }
+  return s / static_cast<double>(std::max<std::size_t>(n, 1));
+}
+
+// Swing peaks: maxima above 40 deg, at least 0.5 s apart.
+std::vector<double> swing_peaks(const Csv& c, const std::string& ch, double a, double b) {
+  const auto& t = c.col("time_s");
+  const auto& v = c.col(ch);
+  std::vector<double> peaks;
+  double best = -1e9, best_t = 0;
+  bool in_peak = false;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    if (t[k] < a || t[k] >= b) continue;
+    if (v[k] > 40) {
+      if (!in_peak || v[k] > best) {
+        best = v[k];
+        best_t = t[k];
+      }
+      in_peak = true;
+    } else if (in_peak && v[k] < 25) {
+      if (peaks.empty() || best_t - peaks.back() > 0.5) peaks.push_back(best_t);
+      in_peak = false;
+      best = -1e9;
+    }
+  }
+  return peaks;
+}
+
+class BodyQmt : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!fs::exists(kData / "full_body_walk.hdf5")) return;
+    dir_ = fs::temp_directory_path() / ("mimu_body_qmt_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+    lower_ = run("body calibrate " + file() + " --map " + kSource +
+                 "/config/body/qmt_lower_body.map.json --static 0.2:2.0 --functional 56:75 -o " +
+                 (dir_ / "lower.json").string());
+    angles_ = run("body angles " + file() + " --map " + kSource +
+                  "/config/body/qmt_lower_body.map.json --calibration " +
+                  (dir_ / "lower.json").string() + " -o " + (dir_ / "lower.csv").string());
+  }
+  static void TearDownTestSuite() {
+    if (!dir_.empty()) fs::remove_all(dir_);
+  }
+  void SetUp() override {
+    if (!fs::exists(kData / "full_body_walk.hdf5")) GTEST_SKIP() << "no " << kData;
+  }
+  static std::string file() { return (kData / "full_body_walk.hdf5").string(); }
+  static fs::path dir_;
+  static CliResult lower_, angles_;
+};
+fs::path BodyQmt::dir_;
+CliResult BodyQmt::lower_, BodyQmt::angles_;
+
+// Walking without the gait initiation, the turn and the stop.
+const std::vector<std::pair<double, double>> kWalking = {{58, 74}, {78, 97}};
+
+TEST_F(BodyQmt, CalibratesIn6DFromTheMultiNodeFile) {
+  ASSERT_EQ(lower_.status, 0) << lower_.output;
+  EXPECT_NE(lower_.output.find("multi-node HDF5 file"), std::string::npos) << lower_.output;
+  EXPECT_NE(lower_.output.find("6D (the recording has no magnetometer"), std::string::npos)
+      << lower_.output;
+  for (const char* s : {"thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l"})
+    EXPECT_NE(lower_.output.find(std::string(s) + " "), std::string::npos);
+  EXPECT_NE(lower_.output.find("functional (knee_r)"), std::string::npos) << lower_.output;
+  EXPECT_NE(lower_.output.find("functional (ankle_l)"), std::string::npos) << lower_.output;
+}
+
+TEST_F(BodyQmt, SegmentFramesAgreeWithQmtsHandTunedOnes) {
+  ASSERT_EQ(lower_.status, 0) << lower_.output;
+  const auto cal = mimu::body::read_body_calibration((dir_ / "lower.json").string());
+  std::ifstream in(kData / "qmt_hand_tuned.json");
+  const auto ref = nlohmann::json::parse(in).at("segments");
+  const std::map<std::string, std::string> names = {
+      {"pelvis", "hip"},        {"thigh_r", "upper_leg_right"}, {"shank_r", "lower_leg_right"},
+      {"foot_r", "foot_right"}, {"thigh_l", "upper_leg_left"},  {"shank_l", "lower_leg_left"},
+      {"foot_l", "foot_left"}};
+  for (const auto& s : cal.segments) {
+    const auto& r = ref.at(names.at(s.segment)).at("q_segment2sensor");
+    const mimu::math::Quat<double> q(r[0].get<double>(), r[1].get<double>(), r[2].get<double>(),
+                                     r[3].get<double>());
+    const double deg =
+        mimu::math::quat_angle_between<double>(q.normalized(), s.q_segment_in_sensor) * 180 /
+        std::numbers::pi;
+    // The reference is hand-tuned by eye; its own note expects an automatic
+    // calibration within about 10-20 deg of it.
+    EXPECT_LT(deg, 20.0) << s.segment;
+    std::printf("%-8s %5.1f deg from qmt_hand_tuned.json\n", s.segment.c_str(), deg);
+  }
+}
+
+TEST_F(BodyQmt, KneesArePhysiological) {
+  ASSERT_EQ(angles_.status, 0) << angles_.output;
+  const Csv c = read_csv(dir_ / "lower.csv");
+  for (const char* side : {"r", "l"}) {
+    const std::string k = std::string("knee_") + side;
+    const auto& f = c.col(k + ".flexion");
+    const auto [lo, hi] = std::minmax_element(f.begin(), f.end());
+    EXPECT_GE(*lo, -15.0) << k;
+    EXPECT_LE(*hi, 120.0) << k;
+    const double sitting = mean_over(c, k + ".flexion", 15, 35);
+    EXPECT_NEAR(sitting, 80.0, 15.0) << k;
+    // Measured, not yet at the 95 % goal (docs/body.md): printed only.
+    const double add = share_within(c, k + ".adduction", 20, kWalking);
+    const double rot = share_within(c, k + ".internal_rotation", 20, kWalking);
+    std::printf(
+        "%s: flexion %.1f..%.1f deg, sitting %.1f deg; walking within +-20 deg: adduction "
+        "%.1f %%, rotation %.1f %%\n",
+        k.c_str(), *lo, *hi, sitting, 100 * add, 100 * rot);
+  }
+}
+
+TEST_F(BodyQmt, OneSwingPeakPerStrideLeftAndRightAlternating) {
+  ASSERT_EQ(angles_.status, 0) << angles_.output;
+  const Csv c = read_csv(dir_ / "lower.csv");
+  std::vector<std::pair<double, char>> all;
+  for (const char side : {'r', 'l'}) {
+    std::size_t n = 0;
+    for (const auto& [a, b] : std::vector<std::pair<double, double>>{{56, 75}, {76.5, 98.5}}) {
+      const auto p = swing_peaks(c, std::string("knee_") + side + ".flexion", a, b);
+      n += p.size();
+      for (double t : p) all.emplace_back(t, side);
+    }
+    // 42-44 strides per leg (README); the first and last step of each bout
+    // may not reach 40 deg.
+    EXPECT_GE(n, 38u) << side;
+    EXPECT_LE(n, 46u) << side;
+    std::printf("knee_%c: %zu swing peaks\n", side, n);
+  }
+  std::sort(all.begin(), all.end());
+  std::size_t alternating = 0;
+  for (std::size_t i = 1; i < all.size(); ++i)
+    if (all[i].second != all[i - 1].second) ++alternating;
+  EXPECT_GE(static_cast<double>(alternating) / static_cast<double>(all.size() - 1), 0.95);
+}
+
+TEST_F(BodyQmt, HipsArePhysiological) {
+  ASSERT_EQ(angles_.status, 0) << angles_.output;
+  const Csv c = read_csv(dir_ / "lower.csv");
+  for (const char* side : {"r", "l"}) {
+    const std::string h = std::string("hip_") + side;
+    const auto& f = c.col(h + ".flexion");
+    const auto [lo, hi] = std::minmax_element(f.begin(), f.end());
+    // Hip flexion: -30 (extension) .. 130 deg anatomically; about 90 seated.
+    EXPECT_GE(*lo, -30.0) << h;
+    EXPECT_LE(*hi, 130.0) << h;
+    // Seated hip flexion and the walking ab/adduction and rotation shares are
+    // measured, not yet at their goals (docs/body.md): printed only.
+    const double sitting = mean_over(c, h + ".flexion", 15, 35);
+    EXPECT_GT(sitting, 40.0) << h;  // seated, the hips are clearly flexed
+    const double add = share_within(c, h + ".adduction", 20, kWalking);
+    const double rot = share_within(c, h + ".internal_rotation", 20, kWalking);
+    std::printf(
+        "%s: flexion %.1f..%.1f deg, sitting %.1f deg; walking within +-20 deg: adduction "
+        "%.1f %%, rotation %.1f %%\n",
+        h.c_str(), *lo, *hi, sitting, 100 * add, 100 * rot);
+  }
+}
+
+TEST_F(BodyQmt, BadInputIsNamed) {
+  const std::string map = " --map " + kSource + "/config/body/qmt_lower_body.map.json";
+  const std::string out = " -o " + (dir_ / "bad.json").string();
+  // Standing up is not a rest.
+  CliResult r = run("body calibrate " + file() + map + " --static 39:41" + out);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("is not a rest at node"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("gyro RMS"), std::string::npos) << r.output;
+  // Without the map the model's node names are not in the file.
+  r = run("body calibrate " + file() + " --static 0.2:2" + out);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("no node 'pelvis' (segment 'pelvis')"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("upper_leg_right"), std::string::npos) << r.output;
+  // A map naming a node the model does not have.
+  r = run("body calibrate " + file() + " --map elbow_r=forearm_right --static 0.2:2" + out);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("'elbow_r' is not a node of the model 'lower_body'"), std::string::npos)
+      << r.output;
+  // A map to a node the file does not have.
+  r = run("body calibrate " + file() + " --map pelvis=sacrum --static 0.2:2" + out);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("no node 'sacrum' (segment 'pelvis')"), std::string::npos) << r.output;
+  // A calibration of another model.
+  const std::string up = (dir_ / "upper.json").string();
+  {
+    std::ifstream lower(dir_ / "lower.json");
+    auto j = nlohmann::json::parse(lower);
+    j["model"] = "upper_body";
+    std::ofstream(up) << j.dump();
+  }
+  r = run("body angles " + file() + map + " --calibration " + up + " -o " +
+          (dir_ / "x.csv").string());
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("calibration of 'upper_body', not of the model 'lower_body'"),
+            std::string::npos)
+      << r.output;
+}
+
+}  // namespace
