@@ -3,7 +3,6 @@
 // back, the CSV and the BVH.
 #include <gtest/gtest.h>
 
-
 #include <unistd.h>
 #include <algorithm>
 #include <cmath>
@@ -132,6 +131,25 @@ TEST_F(BodyCli, CalibrateStoreAnglesAndBvh) {
   EXPECT_EQ(t.time_s.size(), samples);
   EXPECT_NEAR(t.rate_hz, 1.0 / b.frame_time_s * 2.0, 1e-6);
   for (const auto& col : t.quats) EXPECT_NEAR(col[samples / 2].norm(), 1.0, 1e-9);
+}
+
+TEST_F(BodyCli, CalibratesTheHubsOwnRecording) {
+  const std::string rec = (dir_ / "hub_rec.hdf5").string();
+  CliResult r = run("hub --port 0 --nodes 7 --sim-loop 6 --duration 4 --record " + rec);
+  ASSERT_EQ(r.status, 0) << r.output;
+  r = run("body calibrate " + rec + " --static 0.5:2.5 -o " + (dir_ / "hub_cal.json").string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("hub recording, 7 nodes"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("9D"), std::string::npos) << r.output;
+  r = run("body calibrate " + rec + " --no-mag --static 0.5:2.5 -o " +
+          (dir_ / "hub_cal6.json").string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("6D (--no-mag"), std::string::npos) << r.output;
+  // A 6D calibration on a 9D run is refused: its heading offsets do not carry over.
+  r = run("body angles " + rec + " --calibration " + (dir_ / "hub_cal6.json").string() + " -o " +
+          (dir_ / "hub.csv").string());
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("calibration made in 6D, this run is 9D"), std::string::npos) << r.output;
 }
 
 TEST_F(BodyCli, MissingNodeFilesAreNamed) {
