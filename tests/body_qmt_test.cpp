@@ -251,6 +251,34 @@ TEST_F(BodyQmt, HipsArePhysiological) {
   }
 }
 
+// In 6D the hips have no kinematic heading constraint: the pelvis-thigh
+// heading rests on the static calibration at 0.2-2 s and drifts. A heading
+// reset in the quiet standing before the walk (50-52 s) brings the hips'
+// axial rotation back towards zero.
+TEST_F(BodyQmt, HeadingResetFromTheCommandLine) {
+  ASSERT_EQ(angles_.status, 0) << angles_.output;
+  const std::string csv = (dir_ / "reset.csv").string();
+  const std::string base = "body angles " + file() + " --map " + kSource +
+                           "/config/body/qmt_lower_body.map.json --calibration " +
+                           (dir_ / "lower.json").string();
+  CliResult r = run(base + " --heading-reset 50:52 -o " + csv);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("heading reset over [50, 52] s"), std::string::npos) << r.output;
+  const Csv before = read_csv(dir_ / "lower.csv"), after = read_csv(csv);
+  for (const char* h : {"hip_r", "hip_l"}) {
+    const std::string ch = std::string(h) + ".internal_rotation";
+    const double b = share_within(before, ch, 20, kWalking),
+                 a = share_within(after, ch, 20, kWalking);
+    EXPECT_GT(a, b) << h;
+    std::printf("%s rotation within +-20 deg while walking: %.1f %% -> %.1f %% after the reset\n",
+                h, 100 * b, 100 * a);
+  }
+  r = run(base + " --heading-reset 200:201 -o " + csv);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("heading reset window [200, 201] s: no samples"), std::string::npos)
+      << r.output;
+}
+
 TEST_F(BodyQmt, BadInputIsNamed) {
   const std::string map = " --map " + kSource + "/config/body/qmt_lower_body.map.json";
   const std::string out = " -o " + (dir_ / "bad.json").string();
