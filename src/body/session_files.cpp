@@ -9,7 +9,7 @@
 #include <fstream>
 #include <limits>
 
-#include "../io/hdf5_util.hpp"
+#include "mimu/io/hdf5_util.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/sensor/calibration.hpp"
 
