@@ -11,7 +11,8 @@
 #    libFuzzer runs, the Python module and its pytest suite (in the same
 #    instrumented build: python/CMakeLists.txt preloads the ASan runtime),
 #    the web page in headless Chromium; all under CTest.
-# 3. A ThreadSanitizer build of the threaded layers' tests (hub, net) only.
+# 3. With MIMU_TEST_TSAN=1: a ThreadSanitizer build of the threaded layers'
+#    suites (CTest label `tsan`: hub, net, security) and their run.
 #
 # MIMU_TEST_JOBS sets the parallelism (default 2, the machine's cores).
 set -euo pipefail
@@ -34,6 +35,10 @@ cmake --build build-test -j"$jobs"
 stage "CTest (ASan/UBSan)"
 ctest --test-dir build-test --output-on-failure -j"$jobs"
 
+if [ "${MIMU_TEST_TSAN:-0}" != 1 ]; then
+  stage "done"
+  exit 0
+fi
 stage "ThreadSanitizer build (hub, net)"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_TSAN=ON \
   -DMIMU_FIRMWARE=OFF -DMIMU_PYTHON=OFF -DMIMU_WEB=OFF -DMIMU_BUILD_BENCH=OFF
