@@ -1,4 +1,4 @@
-// Hub benchmarks (issue 5), run by `mimu hub bench`: latency from a
+// Hub benchmarks, run by `mimu hub bench`: latency from a
 // sample's hub time to its receipt by TCP clients on loopback, and the
 // largest node count one core sustains at 1 kHz with fusion and one client.
 // Real hubs (in-process, port 0) and real clients; not Google Benchmark,

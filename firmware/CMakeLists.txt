@@ -1,4 +1,4 @@
-# Node firmware (issue 9): the fusion layer built for the Cortex-M4F and run
+# Node firmware: the fusion layer built for the Cortex-M4F and run
 # under QEMU's mps2-an386. A project of its own, configured with
 # toolchain-arm-none-eabi.cmake by the host build (firmware/host.cmake).
 cmake_minimum_required(VERSION 3.22)

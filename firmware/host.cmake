@@ -1,4 +1,4 @@
-# Host side of the node firmware (issue 9), included from the top-level
+# Host side of the node firmware, included from the top-level
 # CMakeLists.txt: the sequence converter, the cross build of firmware/ as an
 # ExternalProject with its own toolchain, and what the tests need to know.
 #

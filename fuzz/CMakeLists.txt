@@ -1,4 +1,4 @@
-# The protocol fuzzer (issue 5): built with clang++-14 and libFuzzer, apart
+# The protocol fuzzer: built with clang++-14 and libFuzzer, apart
 # from the g++ build, when clang++-14 is found; CTest runs it for a bounded
 # number of inputs on the seed corpus (fuzz/corpus) as `hub_protocol_fuzz`.
 find_program(MIMU_CLANGXX NAMES clang++-14)

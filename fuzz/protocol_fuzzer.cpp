@@ -1,4 +1,4 @@
-// libFuzzer target for the hub protocol's decoders (issue 5): the input is a
+// libFuzzer target for the hub protocol's decoders: the input is a
 // byte stream from a client; every message in it goes through the decoder
 // the server runs, and through the JSON and binary parsers behind it. The
 // decoders must never crash, hang or read out of bounds, whatever the bytes.

@@ -42,7 +42,7 @@ fi
 stage "ThreadSanitizer build (hub, net)"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_TSAN=ON \
   -DMIMU_FIRMWARE=OFF -DMIMU_PYTHON=OFF -DMIMU_WEB=OFF -DMIMU_BUILD_BENCH=OFF
-tsan_tests=$(cd tests && ls hub_*_test.cpp net_*_test.cpp clock_model_test.cpp | sed 's/\.cpp$//')
+tsan_tests=$(cd tests && ls hub_*_test.cpp net_*_test.cpp security_*_test.cpp clock_model_test.cpp | sed 's/\.cpp$//')
 # shellcheck disable=SC2086
 cmake --build build-tsan -j"$jobs" --target mimu_cli $tsan_tests
 stage "CTest (TSan: hub, net)"

@@ -1,4 +1,4 @@
-// Calibration toolkit (issue 4): estimation on simulated recordings with the
+// Calibration toolkit: estimation on simulated recordings with the
 // simulator's S and b as ground truth, storage round trips and refusals, and
 // the mimu calibrate / mimu allan commands.
 //

@@ -1,4 +1,4 @@
-// The experiments' claims (issue 3, "What it must show"), on shortened
+// The experiments' claims ("What it must show"), on shortened
 // sessions: integration error at 1 kHz below 100 Hz in fast motion; EKF#2's
 // pitch error under body acceleration and its yaw error under magnetic
 // disturbances below EKF#1's, with a margin.

@@ -45,7 +45,7 @@ QemuRun run_command(const std::string& cmd) {
   return r;
 }
 
-/// The verified command of issue 9, under a timeout so a hung node fails.
+/// The QEMU command line that runs the node, under a timeout so a hung node fails.
 QemuRun run_qemu(const std::string& elf) {
   return run_command("timeout 120 " + std::string(MIMU_QEMU_ARM) +
                      " -M mps2-an386 -cpu cortex-m4 -nographic -icount shift=0"
@@ -195,7 +195,7 @@ TEST(Firmware, NodeMatchesHostFloatBuild) {
 }
 
 TEST(Firmware, InstructionsPerUpdate) {
-  // Budgets of issue 9 (a few per cent of a 64 MHz node at 1 kHz).
+  // Budgets: a few per cent of a 64 MHz node at 1 kHz.
   const std::map<std::string, double> budget = {{"ekf2", 6000.0}, {"robust", 3000.0}};
   const auto results = lines_starting(node_run().output, "R ");
   ASSERT_FALSE(results.empty()) << node_run().output.substr(0, 2000);

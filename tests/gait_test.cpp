@@ -1,6 +1,6 @@
-// The gait model's left and right legs are mirror images (issue 3 follow-up:
-// on the default 8 m circle the left shank and foot showed 19 / 12.5 deg of
-// EKF#2 error against 7 / 6 deg on the right). In straight walking the left
+// The gait model's left and right legs are mirror images (on the default
+// 8 m circle EKF#2 shows larger errors on the inner leg, which must come from
+// the circle, not from an asymmetric gait). In straight walking the left
 // leg half a stride later must be the right leg mirrored in the sagittal
 // plane: body rates (axial vectors) keep y and flip x and z. The circle is
 // what tells the legs apart: the inner leg is the one that turns the other

@@ -1,4 +1,4 @@
-// `mimu hub` and `mimu client` as processes (issue 5): the README's main
+// `mimu hub` and `mimu client` as processes: the README's main
 // job (--watch sees all 7 nodes), a client recording what it receives, a
 // clean shutdown on SIGTERM, and kill -9 during recording: the file keeps
 // every frame up to at most 1 s before the kill. The recording check reads

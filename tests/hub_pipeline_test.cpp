@@ -1,4 +1,4 @@
-// The hub's acquisition side (issue 5): bounded queues, the simulated chain,
+// The hub's acquisition side: bounded queues, the simulated chain,
 // replay, the pipeline (calibration, fusion, faults, rate and filter
 // switches) and sinks, with real sources and real files.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// The hub's server end to end (issue 5): real hubs on an ephemeral port,
+// The hub's server end to end: real hubs on an ephemeral port,
 // real TCP clients. Streams, control requests, the token, the HTTP Web API,
 // and the fault tests: a client that stops reading, clients connecting and
 // dropping in a loop, a node dropping out and returning, a failing plugin,

@@ -1,4 +1,4 @@
-// Many hubs through a broker (issue 7): the stream payload, the merge by
+// Many hubs through a broker: the stream payload, the merge by
 // time, and publishers and `mimu collect`'s collector through a real
 // mosquitto started on loopback.
 #include <fmt/format.h>

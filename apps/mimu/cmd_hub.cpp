@@ -1,4 +1,4 @@
-// mimu hub: the hub (issue 5). A simulated 7-node lower-body chain at 1 kHz
+// mimu hub: the hub. A simulated 7-node lower-body chain at 1 kHz
 // by default, EKF#2 per node, served on 127.0.0.1:7878 (binary protocol and
 // HTTP Web API on the same port); `--watch` connects a real client and
 // prints what it receives; `mimu hub bench` measures latency and capacity.

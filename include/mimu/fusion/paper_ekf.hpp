@@ -15,11 +15,11 @@
 // magnetometer model with Eq. 18, whose R^m follows the residual at low rates
 // (Eq. 19) and the change of magnetic inclination at high rates (Eq. 20).
 //
-// Conventions (DESIGN.md): q rotates sensor vectors into ENU, so the predicted
-// gravity of Eq. 11 is g_p = C(q)^T [0 0 1] in the sensor frame. Eq. 17 is
-// (I - K H) P. Eq. 18 is used in its equivalent state-dependent form
-// h(q) = C(q)^T m_ref with m_ref = C(q_prev) m_prev, so that its Jacobian is
-// the usual one. Eq. 21-22 are evaluated in information form,
+// Conventions (docs/architecture.md, README "Conventions"): q rotates sensor vectors into ENU, so
+// the predicted gravity of Eq. 11 is g_p = C(q)^T [0 0 1] in the sensor frame. Eq. 17 is (I - K H)
+// P. Eq. 18 is used in its equivalent state-dependent form h(q) = C(q)^T m_ref with m_ref =
+// C(q_prev) m_prev, so that its Jacobian is the usual one. Eq. 21-22 are evaluated in information
+// form,
 //   P^-1 = n P~^-1 + sum_i H_i^T R_i^-1 H_i,  x = x~ + P sum_i H_i^T R_i^-1 y_i,
 // with n the number of measurements fused this step (the algebra of Eq. 21-22
 // with Pa, Pm from Eq. 17): two 4x4 inverses instead of two 3x3 and three 4x4.

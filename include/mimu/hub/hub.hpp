@@ -1,4 +1,4 @@
-// The whole hub (issue 5): a node source, the pipeline, the control
+// The whole hub: a node source, the pipeline, the control
 // handler, recording, plugins and the TCP server, put together from
 // HubOptions. `mimu hub` is this class; tests and benchmarks start it
 // in-process on port 0.
@@ -29,8 +29,8 @@ struct HubOptions {
   std::filesystem::path record_dir = ".";  // where record_start's files go
   std::filesystem::path record_file;       // record from the start (empty: not)
   std::vector<std::filesystem::path> plugin_dirs;
-  /// Makes the plugin service (null: the built-in plugins). The merged hub
-  /// passes the PluginHost here (hub_glue_pending.cpp.txt).
+  /// Makes the plugin service (null: the built-in plugins). `mimu hub`
+  /// passes the PluginHost here (hub_glue.hpp).
   std::function<std::shared_ptr<PluginService>(const HubOptions&)> plugin_service;
   SinkFactory sink_factory = csv_sink_factory();
 };

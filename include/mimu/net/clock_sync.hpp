@@ -1,4 +1,4 @@
-// Synchronising a hub's clock to a master hub's (issue 7: "two hubs run
+// Synchronising a hub's clock to a master hub's ("two hubs run
 // synchronised: one is the time master; the other's clock offset and drift
 // are estimated continuously"). The follower sends timed requests over the
 // broker, the master stamps them with its clock, the follower notes the

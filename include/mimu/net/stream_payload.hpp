@@ -1,4 +1,4 @@
-// The orientation stream a hub publishes to an MQTT broker (issue 7, "past
+// The orientation stream a hub publishes to an MQTT broker ("past
 // one machine"), and what `mimu collect` decodes. One message is a batch of
 // consecutive frames of one hub; every frame keeps the hub's tick counter and
 // time, every node its own sample counter and device time, so that a

@@ -1,5 +1,5 @@
 // Merges the frame streams of many hubs into one stream ordered by time
-// (issue 7: `mimu collect`). A frame is released once no live hub can still
+// (`mimu collect`). A frame is released once no live hub can still
 // send an earlier one (its time is at or before every live hub's newest
 // frame), or once it has waited `max_wait`: a hub that falls silent delays
 // the merged stream by at most that much and never stalls it. Counts per hub

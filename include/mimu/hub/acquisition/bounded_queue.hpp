@@ -1,7 +1,7 @@
 // A bounded multi-producer queue that never blocks its producer: when it is
 // full the oldest element goes (and is counted). The hub puts one between
 // acquisition and every sink, so a slow consumer loses its own oldest data
-// and nothing else (issue 5).
+// and nothing else.
 #pragma once
 
 #include <chrono>

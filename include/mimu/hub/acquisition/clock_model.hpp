@@ -1,4 +1,4 @@
-// A remote clock mapped onto the local one (issue 5): each node's device time
+// A remote clock mapped onto the local one: each node's device time
 // onto the hub's monotonic clock, and later one hub's clock onto another's.
 //
 // Every observation pairs a remote timestamp with the local time at which it

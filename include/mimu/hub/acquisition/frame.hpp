@@ -1,4 +1,4 @@
-// One sync tick of the hub's pipeline (issue 5): every node's raw sample, its
+// One sync tick of the hub's pipeline: every node's raw sample, its
 // calibrated values (Eq. 4-6) and the filter's orientation and flags. This is
 // what the recorder, the server's subscriptions and the plugins receive.
 #pragma once

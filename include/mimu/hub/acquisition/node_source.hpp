@@ -1,4 +1,4 @@
-// Where the hub's node samples come from (issue 5): one interface for the
+// Where the hub's node samples come from: one interface for the
 // simulated daisy chain, the replay of a recording and real hardware. A
 // source is polled once per sync tick by the acquisition thread; it never
 // blocks longer than the tick allows and never throws for a node fault: a

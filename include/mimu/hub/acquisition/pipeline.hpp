@@ -1,4 +1,4 @@
-// The hub's acquisition pipeline (issue 5): one thread, paced by a sync tick
+// The hub's acquisition pipeline: one thread, paced by a sync tick
 // (steady_clock, sleep_until plus a short spin), reads one tick from the
 // node source, applies each node's calibration (Eq. 4-6), runs one filter per
 // node, lets the stage (plugins) derive values, and offers the frame to every

@@ -1,4 +1,4 @@
-// Replay of recordings as a node chain (issue 5): any file `mimu eval`
+// Replay of recordings as a node chain: any file `mimu eval`
 // reads (BROAD-layout HDF5 or CSV); one file per node. The recording's
 // timestamps are the nodes' device times; the hub paces the ticks, at real
 // speed or faster (HubOptions::speed). Lower rates are integer decimations

@@ -1,4 +1,4 @@
-// The simulated daisy chain (issue 5, the hub's default source, so that
+// The simulated daisy chain (the hub's default source, so that
 // `mimu hub` runs anywhere): N nodes driven by the simulator's lower-body
 // walking scenario. The 7 segments (pelvis, thighs, shanks, feet) are
 // simulated once at 1 kHz for `loop_s` seconds and played in a loop; node i

@@ -1,5 +1,5 @@
 // The small register-bus interface the sensor drivers are written against
-// (issue 5): a device's 8-bit register file, read and written one register
+//: a device's 8-bit register file, read and written one register
 // or in bursts. Back ends: Linux i2c-dev (linux_i2c_bus.hpp), Linux spidev
 // (linux_spi_bus.hpp) and the datasheet register maps of the simulated chips
 // (simulated_registers.hpp).

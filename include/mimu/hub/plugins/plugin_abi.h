@@ -1,4 +1,4 @@
-/* The hub's plugin C ABI (issue 5), version 1. A plugin is a shared object
+/* The hub's plugin C ABI, version 1. A plugin is a shared object
  * exporting one symbol, `mimu_plugin_entry`, returning a pointer to a static
  * mimu_plugin_api. The hub checks abi_version before calling anything else.
  * All strings are UTF-8 and NUL-terminated; nothing crosses the boundary as a

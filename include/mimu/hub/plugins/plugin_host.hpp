@@ -1,4 +1,4 @@
-// Loads, runs and unloads the hub's plugins (issue 5): shared objects built
+// Loads, runs and unloads the hub's plugins: shared objects built
 // against the C ABI of plugin_abi.h, found by name in a fixed set of allowed
 // folders only (a client names a plugin; it never hands the hub a path).
 //

@@ -1,6 +1,6 @@
 // The seam between the hub's control requests and whatever runs plugins:
-// the devices part's PluginHost (dlopen of user-compiled shared objects,
-// wired in src/hub/hub_glue_pending.cpp.txt) or the built-in ones below.
+// the PluginHost (dlopen of user-compiled shared objects, plugin_host.hpp,
+// wired by hub_glue.cpp) or the built-in ones below.
 // Names only, never paths: a service loads from its configured folders.
 #pragma once
 

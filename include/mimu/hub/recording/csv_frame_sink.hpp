@@ -1,5 +1,5 @@
-// A FrameSink writing one CSV row per node per frame: the hub's own recorder
-// until the HDF5 one is merged, and what `mimu client --record` writes. It
+// A FrameSink writing one CSV row per node per frame: the hub's recorder for
+// .csv names, and what `mimu client --record` writes. It
 // keeps every field of a frame (the three times per sample included), so a
 // test can check that a recording holds every frame it should.
 #pragma once

@@ -1,4 +1,4 @@
-// On-board recording of the hub's frames at full rate to HDF5 (issue 5),
+// On-board recording of the hub's frames at full rate to HDF5,
 // crash-safe: a kill -9 loses at most the last flush interval and the file
 // still opens.
 //

@@ -20,8 +20,8 @@
 
 namespace mimu::hub {
 
-/// Makes the recorder for a file (the CSV sink by default; the HDF5
-/// Recorder after merge, see hub_glue_pending.cpp.txt).
+/// Makes the recorder for a file (the CSV sink by default; `mimu hub` passes
+/// one that picks the HDF5 Recorder for .hdf5 names, hub_glue.hpp).
 using SinkFactory = std::function<std::unique_ptr<FrameSink>(const std::filesystem::path&,
                                                              const std::vector<NodeInfo>&)>;
 SinkFactory csv_sink_factory();

@@ -1,4 +1,4 @@
-// The hub's TCP server (issue 5): one port serving the binary protocol
+// The hub's TCP server: one port serving the binary protocol
 // (docs/protocol.md) and the HTTP Web API, told apart by the first bytes of
 // a connection (an HTTP method, or a little-endian length whose top byte is
 // 0). Many clients at once; each has its own bounded queue of frames, so a
