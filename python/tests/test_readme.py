@@ -31,8 +31,10 @@ def test_readme_from_python_runs_as_written(tmp_path):
     (tmp_path / "shared" / "data").mkdir(parents=True)
     os.symlink(BROAD.resolve(), tmp_path / "shared" / "data" / "broad")
     repo.mkdir()
+    # The snippet writes its figure to the temporary folder: make that this one.
+    env = dict(os.environ, TMPDIR=str(repo))
     out = subprocess.run([sys.executable, "-c", code], cwd=repo, check=True,
-                         capture_output=True, text=True).stdout
+                         capture_output=True, text=True, env=env).stdout
     figures = [f for f in repo.iterdir() if f.suffix in (".png", ".svg")]
     assert figures and all(f.stat().st_size > 10_000 for f in figures), figures
     trial = re.search(r'"\.\./shared/data/broad/([^"]+)"', code).group(1)
