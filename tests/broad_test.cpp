@@ -41,7 +41,8 @@ void expect_reproduces(const std::string& filter) {
   const auto ref = nlohmann::json::parse(in).at("trials");
   eval::RunOptions opt;
   opt.filter = filter;
-  opt.single_precision = true;  // BROAD's runs were in float
+  opt.single_precision = true;           // BROAD's runs were in float
+  opt.params = {{"broad_start", true}};  // BROAD's start: only to reproduce BROAD's runs
   const auto results = eval::evaluate_trials(all_trials(), opt, 2);
   ASSERT_EQ(results.size(), 17u);
   for (const auto& r : results) {

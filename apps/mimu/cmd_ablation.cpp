@@ -29,13 +29,25 @@ struct Variant {
 std::vector<Variant> robust_variants() {
   return {
       {"full", "the shipped defaults", nlohmann::json::object()},
+      {"cascade acc low-pass",
+       "two first-order stages of tau_acc/2 instead of the second-order Butterworth",
+       {{"acc_butterworth", false}}},
+      {"one heading tau",
+       "tau_mag = 10 s whatever the field (no confidence adaptation)",
+       {{"mag_confidence_norm", 0.0}}},
+      {"slow heading tau",
+       "one slow tau_mag = 27.8 s, no adaptation (the previous default)",
+       {{"mag_confidence_norm", 0.0}, {"tau_mag", 27.8}}},
+      {"fast heading", "tau_mag = 1 s", {{"tau_mag", 1.0}, {"mag_confidence_norm", 0.0}}},
+      {"motion bias (acc)",
+       "in-motion gyro bias weighted as VQF does (0.1 deg/s), inclination corrections only",
+       {{"bias_motion_noise", 0.1}, {"bias_motion_heading", false}}},
       {"no motion bias", "gyro bias only from rest", {{"bias_in_motion", false}}},
       {"no bias",
        "no gyro-bias estimate at all",
        {{"bias_in_motion", false}, {"bias_at_rest", false}}},
       {"no rejection", "every magnetometer sample used", {{"mag_rejection", false}}},
       {"short acc low-pass", "tau_acc = 0.1 s: the accelerometer nearly as is", {{"tau_acc", 0.1}}},
-      {"fast heading", "tau_mag = 1 s", {{"tau_mag", 1.0}}},
       {"repeated mag rows", "BROAD's held magnetometer rows fed as new samples",
        nlohmann::json::object(), true, false},
       {"6D", "no magnetometer (heading from the gyro)", {{"use_magnetometer", false}}},
@@ -68,10 +80,12 @@ void add_ablation_command(CLI::App& app) {
     std::string header = args->markdown ? "| variant" : fmt::format("{:<20}", "variant");
     for (const auto& c : columns)
       header += sep + (args->markdown ? c : fmt::format("{:>9}", c.substr(0, 9)));
+    header +=
+        sep + (args->markdown ? std::string("inclination, all") : fmt::format("{:>9}", "incl all"));
     fmt::print("{}{}\n", header, args->markdown ? " |" : "");
     if (args->markdown) {
       std::string rule = "|---";
-      for (std::size_t i = 0; i < columns.size(); ++i) rule += "|---:";
+      for (std::size_t i = 0; i <= columns.size(); ++i) rule += "|---:";
       fmt::print("{}|\n", rule);
     }
     for (const auto& v : robust_variants()) {
@@ -95,6 +109,9 @@ void add_ablation_command(CLI::App& app) {
                              : fmt::format("{:.2f}", eval::mean_errors(in_group).total_rmse_deg);
         row += sep + (args->markdown ? cell : fmt::format("{:>9}", cell));
       }
+      const std::string incl =
+          fmt::format("{:.3f}", eval::mean_errors(results).inclination_rmse_deg);
+      row += sep + (args->markdown ? incl : fmt::format("{:>9}", incl));
       fmt::print("{}{}\n", row, args->markdown ? " |" : "");
     }
     fmt::print("{}mean total RMSE (deg) of the trials in each BROAD group; variants:\n",

@@ -4,11 +4,15 @@
 #include <unistd.h>
 #include <filesystem>
 #include <iostream>
+#include <map>
+#include <optional>
 #include <set>
 
 #include "commands.hpp"
 #include "mimu/eval/benchmark.hpp"
+#include "mimu/eval/compare.hpp"
 #include "mimu/eval/metrics.hpp"
+#include "mimu/eval/tuner.hpp"
 
 namespace mimu::cli {
 
@@ -21,7 +25,61 @@ struct EvalArgs {
   std::string split = "all";
   bool quiet = false;
   bool table2 = false;
+  std::string compare;  // reference figures (reference/vqf.json format)
+  std::string cv;       // "", "trial" or "group": leave-one-out cross-validation
+  int max_sweeps = 6;
 };
+
+/// Per trial and per group: ours, theirs, ours minus theirs, and the wins.
+void print_comparison(const std::vector<eval::TrialResult>& results,
+                      const eval::ReferenceFigures& ref,
+                      const std::map<std::string, std::vector<std::string>>& groups,
+                      const std::string& label) {
+  const auto c = eval::compare_with_reference(results, ref);
+  fmt::print("\n{} against {}\n", label, ref.source);
+  fmt::print("{:<46} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7}\n", "trial", "total",
+             "head", "incl", "ref", "ref h", "ref i", "d total", "d head", "d incl");
+  const auto row = [](const std::string& name, const eval::BroadErrors& o,
+                      const eval::BroadErrors& t, const std::string& mark) {
+    fmt::print(
+        "{:<46} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} | {:>+7.3f} {:>+7.3f} "
+        "{:>+7.3f} {}\n",
+        name, o.total_rmse_deg, o.heading_rmse_deg, o.inclination_rmse_deg, t.total_rmse_deg,
+        t.heading_rmse_deg, t.inclination_rmse_deg, o.total_rmse_deg - t.total_rmse_deg,
+        o.heading_rmse_deg - t.heading_rmse_deg, o.inclination_rmse_deg - t.inclination_rmse_deg,
+        mark);
+  };
+  for (const auto& t : c.trials) row(t.name, t.ours, t.theirs, t.win ? "win" : "");
+  row(fmt::format("mean of {} trials", c.trials.size()), c.ours_mean, c.theirs_mean,
+      fmt::format("{}/{} wins", c.wins, c.trials.size()));
+  if (!groups.empty()) {
+    std::vector<std::string> names;
+    std::set<std::string> seen;
+    for (const auto& t : c.trials)
+      if (auto it = groups.find(t.name); it != groups.end())
+        for (const auto& g : it->second)
+          if (seen.insert(g).second) names.push_back(g);
+    fmt::print("\n{:<46} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7}\n",
+               "group (mean of trials)", "total", "head", "incl", "ref", "ref h", "ref i",
+               "d total", "d head", "d incl");
+    for (const auto& g : names) {
+      std::vector<eval::TrialResult> ours, theirs;
+      int wins = 0;
+      for (const auto& t : c.trials) {
+        auto it = groups.find(t.name);
+        if (it == groups.end() ||
+            std::find(it->second.begin(), it->second.end(), g) == it->second.end())
+          continue;
+        ours.push_back({t.name, t.ours});
+        theirs.push_back({t.name, t.theirs});
+        wins += t.win ? 1 : 0;
+      }
+      row(g, eval::mean_errors(ours), eval::mean_errors(theirs),
+          fmt::format("{}/{} wins", wins, ours.size()));
+    }
+  }
+  for (const auto& m : c.missing) fmt::print("(no reference figure for {})\n", m);
+}
 
 /// The paper's Table 2 over all input trials pooled (its "multiple test
 /// sequences"), over samples with a reference.
@@ -90,6 +148,67 @@ void run_eval(const EvalArgs& a) {
     if (!r.has_reference())
       throw std::runtime_error(r.source +
                                ": no reference orientation (opt_quat) to evaluate against");
+  const auto groups_file =
+      (std::filesystem::path(files.front()).parent_path() / "trials.json").string();
+  const auto groups = eval::read_trial_groups(groups_file);
+  std::optional<eval::ReferenceFigures> ref;
+  if (!a.compare.empty()) ref = eval::read_reference_figures(a.compare);
+
+  if (!a.cv.empty()) {
+    // Leave-one-out: each trial's figure comes from parameters tuned on the
+    // other trials only (by trial, or by BROAD motion/disturbance group).
+    eval::CrossValidationOptions cvo;
+    cvo.tune.max_sweeps = a.max_sweeps;
+    if (a.cv == "group") {
+      cvo.fold_by = eval::FoldBy::kGroup;
+      for (const auto& r : recs) {
+        const auto name = eval::trial_name(r.source);
+        const auto it = groups.find(name);
+        if (it == groups.end() || it->second.size() < 3)
+          throw std::runtime_error(name + ": no BROAD group in " + groups_file +
+                                   " (--cv group needs trials.json beside the trials)");
+        cvo.fold_of[name] = it->second[2];  // level 2: rotation/translation/combined/...
+      }
+    }
+    const auto tuned = eval::default_tuned_parameters(opt.filter);
+    const auto cv = eval::cross_validate(recs, opt, tuned, cvo, [&](const std::string& l) {
+      if (!a.quiet) fmt::print(stderr, "{}\n", l);
+    });
+    if (a.json) {
+      nlohmann::json j = {{"filter", opt.filter},
+                          {"cross_validation", a.cv},
+                          {"trials", nlohmann::json::array()},
+                          {"folds", nlohmann::json::array()}};
+      for (const auto& r : cv.held_out) {
+        nlohmann::json t = errors_json(r.errors);
+        t["name"] = r.name;
+        j["trials"].push_back(t);
+      }
+      for (const auto& f : cv.folds)
+        j["folds"].push_back({{"name", f.name},
+                              {"held_out", f.trials},
+                              {"params", f.params},
+                              {"tuned_on_mean_total_rmse_deg", f.tuned_on_objective}});
+      j["mean"] = errors_json(cv.mean);
+      if (ref) {
+        const auto c = eval::compare_with_reference(cv.held_out, *ref);
+        j["compare"] = {{"source", ref->source},
+                        {"wins", c.wins},
+                        {"trials", c.trials.size()},
+                        {"reference_mean", errors_json(c.theirs_mean)}};
+      }
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    fmt::print("filter: {}, leave-one-{}-out cross-validation ({} parameters tuned per fold)\n",
+               opt.filter, a.cv, tuned.size());
+    fmt::print("{:<48} {:>8} {:>8} {:>8}\n", "trial (not tuned on)", "total", "heading", "incl");
+    for (const auto& r : cv.held_out) print_row(r.name, r.errors);
+    print_row(fmt::format("mean of {} trials, none tuned on", cv.held_out.size()), cv.mean);
+    if (ref) print_comparison(cv.held_out, *ref, groups, "cross-validated");
+    return;
+  }
+
   const auto results = eval::evaluate_trials(recs, opt, 2, [&](std::size_t d, std::size_t n) {
     if (progress) fmt::print(stderr, "\r{} {}/{} trials\x1b[K", opt.filter, d, n);
   });
@@ -105,6 +224,21 @@ void run_eval(const EvalArgs& a) {
       j["trials"].push_back(t);
     }
     j["mean"] = errors_json(mean);
+    if (ref) {
+      const auto c = eval::compare_with_reference(results, *ref);
+      nlohmann::json d = nlohmann::json::array();
+      for (const auto& t : c.trials)
+        d.push_back(
+            {{"name", t.name},
+             {"delta_total_deg", t.ours.total_rmse_deg - t.theirs.total_rmse_deg},
+             {"delta_heading_deg", t.ours.heading_rmse_deg - t.theirs.heading_rmse_deg},
+             {"delta_inclination_deg", t.ours.inclination_rmse_deg - t.theirs.inclination_rmse_deg},
+             {"win", t.win}});
+      j["compare"] = {{"source", ref->source},
+                      {"wins", c.wins},
+                      {"trials", d},
+                      {"reference_mean", errors_json(c.theirs_mean)}};
+    }
     std::cout << j.dump(2) << "\n";
     return;
   }
@@ -114,9 +248,6 @@ void run_eval(const EvalArgs& a) {
   print_row(fmt::format("mean of {} trials", results.size()), mean);
 
   // Group figures where BROAD's trials.json sits beside the inputs.
-  const auto groups_file =
-      (std::filesystem::path(files.front()).parent_path() / "trials.json").string();
-  const auto groups = eval::read_trial_groups(groups_file);
   if (!groups.empty()) {
     std::vector<std::string> names;
     std::set<std::string> seen;
@@ -152,6 +283,7 @@ void run_eval(const EvalArgs& a) {
     print_row("tuning split (tuned on)", mt);
     print_row("held-out split (not tuned on)", mh);
   }
+  if (ref) print_comparison(results, *ref, groups, "per trial");
   if (a.table2) print_table2(recs, opt);
 }
 
@@ -171,6 +303,15 @@ void add_eval_command(CLI::App& app) {
   cmd->add_flag("-q,--quiet", args->quiet, "No progress on stderr");
   cmd->add_flag("--table2", args->table2,
                 "Also print the paper's Table 2 (95 % ZXY Euler error bands: rest, slow, fast)");
+  cmd->add_option("--compare", args->compare,
+                  "Per-trial figures to compare with (BROAD reference format, e.g. "
+                  "reference/vqf.json): deltas per trial and group, and the win count");
+  cmd->add_option("--cv", args->cv,
+                  "Leave-one-out cross-validation: tune on all trials but one (trial) or one "
+                  "BROAD motion/disturbance group (group), report the one left out")
+      ->check(CLI::IsMember({"trial", "group"}));
+  cmd->add_option("--max-sweeps", args->max_sweeps, "With --cv: tuner passes per fold")
+      ->capture_default_str();
   cmd->callback([args] { run_eval(*args); });
 }
 

@@ -36,26 +36,20 @@ std::vector<TunedParameter> default_tuned_parameters(const std::string& filter) 
             {"/init_duration_s", 0.05, 20.0},
             {"/p0", 1e-8, 1.0}};
   if (filter == "robust")
-    // Not tuned: the gyro's own properties, i.e. the bias prior and clamp
-    // (bias_sigma_init_dps, bias_max_dps), its noise at rest
-    // (bias_rest_noise) and bias random walk (bias_drift_dps). They belong
-    // to the sensor (datasheet, Allan deviation), not to BROAD: tuned, they
-    // shrink to fit BROAD's calibrated gyros and the rest estimate stops
-    // averaging. Nor what counts as rest (rest_*): tuned on BROAD, whose
-    // rests are real rests and whose motions are brisk, the thresholds grow
-    // until slow steady turns (a pelvis walking a curve) count as rest and
-    // the bias estimate swallows the turn.
-    return {{"/tau_acc", 0.2, 30.0},
-            {"/tau_mag", 0.5, 200.0},
-            {"/bias_motion_noise", 1e-3, 10.0},
-            {"/bias_tau_lp", 0.005, 30.0},
-            {"/mag_norm_threshold", 0.01, 1.0},
-            {"/mag_dip_threshold_deg", 0.5, 60.0},
-            {"/mag_ref_tau", 0.5, 1000.0},
-            {"/mag_ref_learn_s", 0.1, 20.0},
-            {"/mag_min_undisturbed_s", 0.01, 30.0},
-            {"/mag_max_rejection_s", 1.0, 1000.0},
-            {"/mag_new_field_tau", 0.1, 100.0}};
+    // Four parameters, each a physical trade-off the data has to settle:
+    // tau_acc, the mean delay of the specific-force low-pass (body
+    // acceleration leaking through against residual gyro drift during the
+    // delay); tau_mag, the heading time constant in a clean field
+    // (magnetometer noise and local field variation against gyro drift);
+    // mag_confidence_norm, the norm deviation that doubles it; and
+    // mag_norm_threshold, the deviation beyond which the field is rejected. Not tuned: the gyro's
+    // own properties (bias prior, clamp, noise at rest, random walk: datasheet or Allan deviation)
+    // and what counts as rest (tuned on BROAD, whose rests are real rests,
+    // the thresholds grow until a slow steady turn counts as rest).
+    return {{"/tau_acc", 1.0, 10.0},
+            {"/tau_mag", 2.0, 100.0},
+            {"/mag_confidence_norm", 0.005, 0.5},
+            {"/mag_norm_threshold", 0.02, 1.0}};
   if (filter == "madgwick") return {{"/beta", 1e-4, 2.0}};
   if (filter == "mahony") return {{"/kp", 1e-3, 10.0}, {"/ki", 1e-6, 1.0}};
   throw fusion::ParamError("no tuned parameters known for filter " + filter);

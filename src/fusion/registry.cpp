@@ -156,6 +156,7 @@ MahonyParams mahony_params_from_json(const json& j) {
   r.non_negative("kp", p.kp);
   r.non_negative("ki", p.ki);
   r.boolean("start_from_first_sample", p.start_from_first_sample);
+  r.boolean("broad_start", p.broad_start);
   r.finish();
   return p;
 }
@@ -165,6 +166,7 @@ RobustParams robust_params_from_json(const json& j) {
   FieldReader r(j, "robust");
   r.boolean("use_magnetometer", p.use_magnetometer);
   r.non_negative("tau_acc", p.tau_acc);
+  r.boolean("acc_butterworth", p.acc_butterworth);
   r.non_negative("tau_mag", p.tau_mag);
   r.non_negative("acc_reject", p.acc_reject);
   r.boolean("bias_at_rest", p.bias_at_rest);
@@ -174,6 +176,7 @@ RobustParams robust_params_from_json(const json& j) {
   r.positive("bias_motion_noise", p.bias_motion_noise);
   r.positive("bias_rest_noise", p.bias_rest_noise);
   r.non_negative("bias_tau_lp", p.bias_tau_lp);
+  r.boolean("bias_motion_heading", p.bias_motion_heading);
   r.positive("bias_max_dps", p.bias_max_dps);
   r.positive("rest_gyr_threshold_dps", p.rest_gyr_threshold_dps);
   r.positive("rest_acc_threshold", p.rest_acc_threshold);
@@ -190,6 +193,8 @@ RobustParams robust_params_from_json(const json& j) {
   r.non_negative("mag_new_field_tau", p.mag_new_field_tau);
   r.non_negative("mag_fast_tau", p.mag_fast_tau);
   r.non_negative("mag_fast_duration_s", p.mag_fast_duration_s);
+  r.non_negative("mag_confidence_norm", p.mag_confidence_norm);
+  r.non_negative("mag_confidence_dip_deg", p.mag_confidence_dip_deg);
   r.boolean("start_from_first_sample", p.start_from_first_sample);
   r.finish();
   return p;
@@ -237,12 +242,16 @@ json to_json(const MadgwickParams& p) {
 }
 
 json to_json(const MahonyParams& p) {
-  return {{"kp", p.kp}, {"ki", p.ki}, {"start_from_first_sample", p.start_from_first_sample}};
+  return {{"kp", p.kp},
+          {"ki", p.ki},
+          {"start_from_first_sample", p.start_from_first_sample},
+          {"broad_start", p.broad_start}};
 }
 
 json to_json(const RobustParams& p) {
   return {{"use_magnetometer", p.use_magnetometer},
           {"tau_acc", p.tau_acc},
+          {"acc_butterworth", p.acc_butterworth},
           {"tau_mag", p.tau_mag},
           {"acc_reject", p.acc_reject},
           {"bias_at_rest", p.bias_at_rest},
@@ -252,6 +261,7 @@ json to_json(const RobustParams& p) {
           {"bias_motion_noise", p.bias_motion_noise},
           {"bias_rest_noise", p.bias_rest_noise},
           {"bias_tau_lp", p.bias_tau_lp},
+          {"bias_motion_heading", p.bias_motion_heading},
           {"bias_max_dps", p.bias_max_dps},
           {"rest_gyr_threshold_dps", p.rest_gyr_threshold_dps},
           {"rest_acc_threshold", p.rest_acc_threshold},
@@ -268,6 +278,8 @@ json to_json(const RobustParams& p) {
           {"mag_new_field_tau", p.mag_new_field_tau},
           {"mag_fast_tau", p.mag_fast_tau},
           {"mag_fast_duration_s", p.mag_fast_duration_s},
+          {"mag_confidence_norm", p.mag_confidence_norm},
+          {"mag_confidence_dip_deg", p.mag_confidence_dip_deg},
           {"start_from_first_sample", p.start_from_first_sample}};
 }
 

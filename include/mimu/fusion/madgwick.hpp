@@ -20,13 +20,17 @@ struct MadgwickParams {
   double beta = 0.12;         // gradient-descent gain (BROAD's best single value)
   bool original_form = true;  // keep the original code's half-field slip
   bool start_from_first_sample = true;
-  bool broad_start = true;  // BROAD's start recipe (reference/README) instead of TRIAD
+  // BROAD's start recipe (shared/data/broad/README.md) instead of TRIAD. Only
+  // for reproducing BROAD's published figures (config/madgwick_broad.json):
+  // it is BROAD's convention, not a general start, and on a recording that
+  // does not start level it starts tens of degrees off.
+  bool broad_start = false;
 };
 
 /// BROAD's start (shared/data/broad/README.md): z = acc, x = (z x -mag) x z,
-/// y = z x x, R = [x y z] as columns, converted to a quaternion. Used by both
-/// baselines so their published figures are reproduced. The result is the
-/// baselines' internal (NWU-type) state.
+/// y = z x x, R = [x y z] as columns, converted to a quaternion. Both
+/// baselines offer it (broad_start) so that BROAD's published figures are
+/// reproduced. The result is the baselines' internal (NWU-type) state.
 template <typename T>
 math::Quat<T> broad_start_quaternion(const math::Vec3<T>& acc, const math::Vec3<T>& mag) {
   const math::Vec3<T> z = acc;
@@ -60,6 +64,15 @@ math::Quat<T> enu_to_nwu(const math::Quat<T>& q_enu) {
   return math::quat_multiply(math::Quat<T>(h, T(0), T(0), -h), q_enu);
 }
 
+/// The general start (TRIAD, initial_orientation.hpp) in the baselines'
+/// internal NWU frame: acc up, the field's horizontal part on north.
+template <typename T>
+math::Quat<T> start_triad_nwu(const math::Vec3<T>& acc, const math::Vec3<T>& mag) {
+  math::Quat<T> q = math::identity_quat<T>();
+  if (!orientation_from_acc_mag(acc, mag, q)) orientation_from_acc(acc, q);
+  return enu_to_nwu(q);
+}
+
 template <typename T>
 class Madgwick final : public OrientationFilter<T> {
  public:
@@ -83,7 +96,7 @@ class Madgwick final : public OrientationFilter<T> {
     if (!started_) {
       started_ = true;
       if (p_.start_from_first_sample && g.use_acc && g.use_mag) {
-        q_ = p_.broad_start ? broad_start_quaternion(s.acc, s.mag) : start_triad(s);
+        q_ = p_.broad_start ? broad_start_quaternion(s.acc, s.mag) : start_triad_nwu(s.acc, s.mag);
       }
       return;  // the first sample only sets the state
     }
@@ -91,12 +104,6 @@ class Madgwick final : public OrientationFilter<T> {
   }
 
  private:
-  math::Quat<T> start_triad(const ImuSample<T>& s) const {
-    math::Quat<T> q = math::identity_quat<T>();
-    orientation_from_acc_mag(s.acc, s.mag, q);
-    return enu_to_nwu(q);
-  }
-
   void step(const ImuSample<T>& s, T dt, bool use_acc, bool use_mag) {
     T q0 = q_[0], q1 = q_[1], q2 = q_[2], q3 = q_[3];
     // Rate of change of the quaternion from the gyro: 0.5 q (x) [0, w].

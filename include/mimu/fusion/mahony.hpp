@@ -14,6 +14,9 @@ struct MahonyParams {
   double kp = 0.74;    // proportional gain; enters the update as 2 kp (BROAD's best value)
   double ki = 0.0012;  // integral gain; enters the update as 2 ki
   bool start_from_first_sample = true;
+  // BROAD's start recipe instead of TRIAD: only for reproducing BROAD's
+  // published figures (config/mahony_broad.json), see MadgwickParams.
+  bool broad_start = false;
 };
 
 template <typename T>
@@ -40,7 +43,7 @@ class Mahony final : public OrientationFilter<T> {
     if (!started_) {
       started_ = true;
       if (p_.start_from_first_sample && g.use_acc && g.use_mag)
-        q_ = broad_start_quaternion(s.acc, s.mag);
+        q_ = p_.broad_start ? broad_start_quaternion(s.acc, s.mag) : start_triad_nwu(s.acc, s.mag);
       return;
     }
     Vec3<T> w = s.gyr;

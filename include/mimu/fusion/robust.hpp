@@ -1,26 +1,59 @@
-// The robust filter: mimu's own orientation filter beyond the paper (issue 8).
+// The robust filter: a VQF-style orientation filter.
 //
-// The paper's EKFs (paper_ekf.hpp) keep gyro bias out of the state and anchor
-// heading only through the change of the magnetometer reading (Eq. 18), so
-// heading drifts with the gyro. This filter splits the orientation into three
-// factors, each corrected by one sensor only:
+// It follows the design of VQF: D. Laidig and T. Seel, "VQF: Highly accurate
+// IMU orientation estimation with bias estimation and magnetic disturbance
+// rejection", Information Fusion 91 (2023) 187-204,
+// doi:10.1016/j.inffus.2022.10.014. As in VQF, the orientation is split into
+// three factors, each corrected by one sensor only:
 //
 //     q = q_heading(delta) (x) q_inclination (x) q_gyro
 //
-//   q_gyro         strapdown integration of the bias-corrected gyro (Eq. 8's
-//                  prediction, without any correction): sensor -> G, a frame
-//                  that is almost inertial because it drifts only with the
-//                  residual gyro bias.
+//   q_gyro         strapdown integration of the bias-corrected gyro: sensor ->
+//                  G, a frame that is almost inertial because it drifts only
+//                  with the residual gyro bias.
 //   q_inclination  G -> I, turned only about horizontal axes so that the
 //                  low-passed specific force, expressed in G, points up. Body
 //                  acceleration averages out in a near-inertial frame (its
 //                  integral is a velocity change), gravity does not: the
 //                  low-pass removes acceleration without the lag a low-pass
-//                  of the sensor-frame accelerometer has during rotation.
+//                  of the sensor-frame accelerometer has during rotation. The
+//                  low-pass is a second-order Butterworth whose mean delay is
+//                  tau_acc, as in VQF.
 //   q_heading      I -> ENU, a rotation about the vertical only, so the
 //                  magnetometer can never tilt the inclination. The heading
 //                  offset follows the magnetometer's azimuth with a time
 //                  constant, unless the field is judged disturbed.
+//
+// Also from VQF: the rest detector (gyro and accelerometer close to their
+// low-pass for a minimum time) feeding a gyro-bias Kalman filter; magnetic
+// disturbance rejection from the field's norm and dip against a learned
+// reference, with a new steady field accepted after a timeout; and several
+// of VQF's defaults (tau_acc 3 s; rest 2 deg/s and 0.5 m/s^2 for 1.5 s with a
+// 0.5 s low-pass; bias clip 2 deg/s; initial bias sigma 0.5 deg/s; 60 s
+// maximum rejection).
+//
+// What mimu does differently (own code, not VQF's):
+//   - q_inclination is recomputed from the low-passed specific force every
+//     step as the shortest horizontal-axis rotation (no chain of small
+//     corrections), so shaking cannot turn it about the vertical.
+//   - The low-pass is discretised exactly (matrix exponential) for the
+//     measured dt of every sample, and every other gain is a time constant
+//     turned into a per-step coefficient from the measured dt: one parameter
+//     set from 100 Hz to 1 kHz and over jittery timestamps.
+//   - The in-motion bias measurement reads the bias off the low-passed
+//     inclination and (optionally) heading corrections through the
+//     low-passed rotation, as a 3-state Kalman update; its Kalman step runs
+//     at a fixed ~100 Hz whatever the sample rate.
+//   - Magnetic rejection: norm and dip thresholds as in VQF, an optional
+//     heading-innovation check, an optional heading time constant that grows
+//     smoothly with the field's deviation from the reference
+//     (mag_confidence_*), the reference following accepted samples with its
+//     own time constant, and per-sample reason flags.
+//   - A start that waits (up to 0.5 s) for an accelerometer sample near 1 g,
+//     and a seed_from() for offline backward passes.
+//   - Defaults: heading time constant 10 s (VQF: 9 s) while the field's norm
+//     matches the reference, growing as (1 + (dn / 3 %)^2); see README
+//     "Accuracy" for the cross-validated figures.
 //
 // Around these:
 //   - gyro bias: a 3-state Kalman filter in the sensor frame. At rest it
@@ -51,45 +84,47 @@
 namespace mimu::fusion {
 
 /// Parameters of the robust filter. All gains are time constants (seconds) or
-/// noise densities, never per-sample values. Defaults: `mimu tune --filter
-/// robust --params config/robust_start.json --max-sweeps 30` (the hand-set
-/// start) on the BROAD tuning split, = config/robust_tuned.json. The tuner
-/// settles on a large bias_motion_noise and bias_tau_lp, i.e. it weights the
-/// in-motion bias estimate very little on BROAD (README "Ablation").
+/// noise densities, never per-sample values. Defaults (= config/robust_tuned.json):
+/// VQF's where the design is VQF's; the rest are rounded outputs of `mimu tune`
+/// on BROAD, whose held-out quality `mimu eval --cv trial` measures. The
+/// in-motion bias estimate is weighted very little (bias_motion_noise 10):
+/// BROAD's gyros come calibrated (README "Ablation").
 struct RobustParams {
   bool use_magnetometer = true;  // false: 6D mode (heading from the gyro alone)
   double tau_acc = 3.0;          // s: low-pass of specific force in the gyro frame
-  double tau_mag =
-      27.759794857342936;   // s: heading follows the magnetometer with this time constant
-  double acc_reject = 0.0;  // m/s^2: | |a| - g | above this is an impact, not fed (0: off)
+  bool acc_butterworth = true;   // second-order Butterworth (false: two first-order stages)
+  double tau_mag = 10.0;         // s: heading time constant while the field matches its reference
+  double acc_reject = 0.0;       // m/s^2: | |a| - g | above this is an impact, not fed (0: off)
 
   // Gyro bias (Kalman filter, sensor frame).
   bool bias_at_rest = true;
   bool bias_in_motion = true;
-  double bias_sigma_init_dps = 0.5;        // deg/s: prior standard deviation
-  double bias_drift_dps = 0.01;            // deg/s per sqrt(s): random walk of the true bias
-  double bias_motion_noise = 10.0;         // deg/s * sqrt(s): density of the motion measurement
-  double bias_rest_noise = 0.02;           // deg/s * sqrt(s): density of the rest measurement
-  double bias_tau_lp = 1.414213562373095;  // s: low-pass of the corrections read as bias
-  double bias_max_dps = 2.0;               // deg/s: |bias| is clamped to this
-  double rest_gyr_threshold_dps = 2.0;     // deg/s: gyro deviation from its low-pass at rest
-  double rest_acc_threshold = 0.5;         // m/s^2: accelerometer deviation from its low-pass
-  double rest_tau_lp = 0.5;                // s: the low-pass the deviations are taken from
-  double rest_min_duration_s = 1.5;        // s: this long below both thresholds is rest
+  double bias_sigma_init_dps = 0.5;     // deg/s: prior standard deviation
+  double bias_drift_dps = 0.01;         // deg/s per sqrt(s): random walk of the true bias
+  double bias_motion_noise = 10.0;      // deg/s * sqrt(s): density of the motion measurement
+  double bias_rest_noise = 0.02;        // deg/s * sqrt(s): density of the rest measurement
+  double bias_tau_lp = 1.5;             // s: low-pass of the corrections read as bias
+  bool bias_motion_heading = true;      // heading corrections count as a bias measurement too
+  double bias_max_dps = 2.0;            // deg/s: |bias| is clamped to this
+  double rest_gyr_threshold_dps = 2.0;  // deg/s: gyro deviation from its low-pass at rest
+  double rest_acc_threshold = 0.5;      // m/s^2: accelerometer deviation from its low-pass
+  double rest_tau_lp = 0.5;             // s: the low-pass the deviations are taken from
+  double rest_min_duration_s = 1.5;     // s: this long below both thresholds is rest
 
   // Magnetic disturbance handling.
   bool mag_rejection = true;
-  double mag_norm_threshold = 0.23784142300054428;  // relative deviation of |m| from the reference
-  double mag_dip_threshold_deg = 60.0;              // deg: dip deviation from the reference
-  double mag_innovation_threshold_deg = 0.0;        // deg: heading innovation (0: off)
-  double mag_ref_tau = 30.0;                        // s: the reference follows accepted samples
-  double mag_ref_learn_s = 2.0;  // s: after the start, every sample teaches the reference
-  double mag_min_undisturbed_s =
-      0.8408964152537145;               // s: undisturbed this long before samples count
+  double mag_norm_threshold = 0.25;           // relative deviation of |m| from the reference
+  double mag_dip_threshold_deg = 60.0;        // deg: dip deviation from the reference
+  double mag_innovation_threshold_deg = 0.0;  // deg: heading innovation (0: off)
+  double mag_ref_tau = 30.0;                  // s: the reference follows accepted samples
+  double mag_ref_learn_s = 2.0;         // s: after the start, every sample teaches the reference
+  double mag_min_undisturbed_s = 1.0;   // s: undisturbed this long before samples count
   double mag_max_rejection_s = 60.0;    // s: a steady new field is accepted after this
   double mag_new_field_tau = 3.0;       // s: low-pass of the candidate new field
   double mag_fast_tau = 1.0;            // s: heading time constant right after re-acceptance
   double mag_fast_duration_s = 0.0;     // s: how long the fast time constant is used (0: off)
+  double mag_confidence_norm = 0.03;    // relative |m| deviation that doubles tau_mag (0: off)
+  double mag_confidence_dip_deg = 0.0;  // deg: dip deviation that doubles tau_mag (0: off)
   bool start_from_first_sample = true;  // false: identity start, as the paper
 };
 
@@ -136,6 +171,59 @@ class LowPassCoefficient {
   T dt_ = T(-1);
   T a_ = T(1);
 };
+
+/// Second-order Butterworth low-pass (damping 1/sqrt(2)) of a 3-vector,
+/// parameterised by its mean delay tau (the DC group delay 2 zeta / omega):
+/// omega = sqrt(2) / tau. For the same delay as a cascade of two first-order
+/// stages it passes half the power of slow oscillations above 1/tau (its
+/// gain falls as 2 / (omega tau)^2 instead of 4 / (omega tau)^2), which is
+/// what body acceleration in the near-inertial frame is. Discretised exactly
+/// (zero-order hold, matrix exponential of the state [y, y']) for the
+/// measured dt, so tau means the same at every rate; the update is written
+/// as increments so that float keeps its precision when dt << tau.
+template <typename T>
+class ButterworthLowPass {
+ public:
+  using Vec3 = math::Vec3<T>;
+  explicit ButterworthLowPass(double tau = 0) : tau_(tau) {}
+  void reset(const Vec3& y0) {
+    y_ = y0;
+    v_.setZero();
+  }
+  const Vec3& value() const { return y_; }
+  void update(const Vec3& u, T dt) {
+    if (dt != dt_) coefficients(dt);
+    const Vec3 e = u - y_;
+    const Vec3 dy = c_y_e_ * e + c_y_v_ * v_;
+    v_ += c_v_e_ * e - c_v_v_ * v_;
+    y_ += dy;
+  }
+
+ private:
+  void coefficients(T dt) {
+    dt_ = dt;
+    if (!(tau_ > 0)) {  // no filtering
+      c_y_e_ = T(1);
+      c_y_v_ = c_v_e_ = T(0);
+      c_v_v_ = T(1);
+      return;
+    }
+    // x = [y - u, y'], x' = A x with A = [[0, 1], [-w^2, -2 zeta w]];
+    // exp(A t) for zeta = 1/sqrt(2): sigma = w_d = w / sqrt(2).
+    const double w = std::sqrt(2.0) / tau_, s = w / std::sqrt(2.0), t = double(dt);
+    const double e = std::exp(-s * t), c = std::cos(s * t), sn = std::sin(s * t);
+    const double p00 = e * (c + sn), p01 = e * sn / s, p10 = -e * (w * w / s) * sn,
+                 p11 = e * (c - sn);
+    c_y_e_ = T(1.0 - p00);  // y_new = y + (1 - p00) (u - y) + p01 y'
+    c_y_v_ = T(p01);
+    c_v_e_ = T(-p10);  // y'_new = y' - p10 (u - y) - (1 - p11) y'
+    c_v_v_ = T(1.0 - p11);
+  }
+  double tau_;
+  T dt_ = T(-1);
+  T c_y_e_ = 1, c_y_v_ = 0, c_v_e_ = 0, c_v_v_ = 1;
+  Vec3 y_ = Vec3::Zero(), v_ = Vec3::Zero();
+};
 }  // namespace detail
 
 template <typename T>
@@ -150,6 +238,7 @@ class RobustFilter final : public OrientationFilter<T> {
         // Two cascaded first-order stages of tau/2 each: the same mean delay
         // as one stage of tau, with a steeper roll-off above 1/tau.
         a_acc_(p.tau_acc / 2),
+        acc_bw_(p.tau_acc),
         a_rest_(p.rest_tau_lp),
         a_bias_(p.bias_tau_lp),
         a_ref_(p.mag_ref_tau),
@@ -286,6 +375,7 @@ class RobustFilter final : public OrientationFilter<T> {
     set_heading(T(0));
     const Vec3 a_g = math::rotate(q_gyro_, in.acc);
     acc_lp1_ = acc_lp2_ = a_g;
+    acc_bw_.reset(a_g);
     gyr_rest_lp_ = in.gyr;
     acc_rest_lp_ = in.acc;
     heading_set_ = p_.start_from_first_sample && mag_ok;
@@ -323,9 +413,14 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.inclination_correction = 0;
     if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(9.81)) > c_.acc_reject) return Vec3::Zero();
     const Vec3 a_g = math::rotate(q_gyro_, acc);
-    const T a = a_acc_(dt);
-    acc_lp1_ += a * (a_g - acc_lp1_);
-    acc_lp2_ += a * (acc_lp1_ - acc_lp2_);
+    if (p_.acc_butterworth) {
+      acc_bw_.update(a_g, dt);
+      acc_lp2_ = acc_bw_.value();
+    } else {
+      const T a = a_acc_(dt);
+      acc_lp1_ += a * (a_g - acc_lp1_);
+      acc_lp2_ += a * (acc_lp1_ - acc_lp2_);
+    }
     const T n = acc_lp2_.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
     const Vec3 v = acc_lp2_ / n;  // in G
@@ -441,12 +536,35 @@ class RobustFilter final : public OrientationFilter<T> {
       set_heading(azimuth);
       heading_set_ = true;
     } else {
-      const T k = fast_left_ > 0 ? a_heading_fast_(dt_mag) : a_heading_(dt_mag);
+      const T k = fast_left_ > 0 ? a_heading_fast_(dt_mag) : heading_gain(dt_mag);
       fast_left_ -= dt_mag;
       set_heading(wrap(s_.heading_offset + k * s_.heading_innovation));
     }
     flags_ |= kFlagMagUsed;
     return true;
+  }
+
+  /// Heading gain for one magnetometer step. With mag_confidence_norm /
+  /// _dip_deg set, the time constant grows with how far the sample's norm
+  /// and dip are from the learned reference: a field whose norm or dip has
+  /// moved has most likely turned as well, so it is trusted less, smoothly
+  /// instead of all-or-nothing (the thresholds still reject outright).
+  /// tau = tau_mag (1 + (dn / sn)^2 + (dd / sd)^2).
+  T heading_gain(T dt_mag) {
+    if (!(c_.conf_norm > T(0)) && !(c_.conf_dip > T(0))) return a_heading_(dt_mag);
+    T x = T(1);
+    if (c_.conf_norm > T(0) && s_.mag_ref_norm > T(0)) {
+      const T dn = (s_.mag_norm - s_.mag_ref_norm) / (s_.mag_ref_norm * c_.conf_norm);
+      x += dn * dn;
+    }
+    if (c_.conf_dip > T(0)) {
+      const T dd = (s_.mag_dip - s_.mag_ref_dip) / c_.conf_dip;
+      x += dd * dd;
+    }
+    // 1 - exp(-dt / (tau x)); dt << tau, so the first-order term is exact to
+    // well below the noise and costs no exp per sample.
+    const T r = dt_mag / (c_.tau_mag * x);
+    return r * (T(1) - T(0.5) * r);
   }
 
   void track_candidate(T dt_mag) {
@@ -505,7 +623,8 @@ class RobustFilter final : public OrientationFilter<T> {
       // corrections cancel it: -corr_lp = r_lp e. Heading rows count only
       // while the magnetometer is in use.
       Vec3 rdiag = Vec3::Constant(c_.motion_noise_sq / dtk);
-      if (!p_.use_magnetometer || s_.mag_disturbed || !heading_set_) rdiag[2] = T(1e12);
+      if (!p_.bias_motion_heading || !p_.use_magnetometer || s_.mag_disturbed || !heading_set_)
+        rdiag[2] = T(1e12);
       const Mat3 s = r_lp_ * bias_p_ * r_lp_.transpose() + Mat3(rdiag.asDiagonal());
       const Mat3 k = bias_p_ * r_lp_.transpose() * s.inverse();
       s_.bias += k * (-corr_lp_);
@@ -521,6 +640,7 @@ class RobustFilter final : public OrientationFilter<T> {
     T sigma0_sq, drift_sq, rest_noise_sq, motion_noise_sq, bias_max;
     T rest_gyr_sq, rest_acc_sq, rest_min, acc_reject;
     T learn_s, norm_th, dip_th, innov_th, max_rejection, min_undisturbed, fast_duration;
+    T tau_mag, conf_norm, conf_dip;
   };
   static Constants constants(const RobustParams& p) {
     const auto sq = [](T x) { return x * x; };
@@ -539,7 +659,10 @@ class RobustFilter final : public OrientationFilter<T> {
             deg(p.mag_innovation_threshold_deg),
             T(p.mag_max_rejection_s),
             T(p.mag_min_undisturbed_s),
-            T(p.mag_fast_duration_s)};
+            T(p.mag_fast_duration_s),
+            T(p.tau_mag),
+            T(p.mag_confidence_norm),
+            deg(p.mag_confidence_dip_deg)};
   }
 
   RobustParams p_;
@@ -562,6 +685,7 @@ class RobustFilter final : public OrientationFilter<T> {
   T head_cos_ = 1, head_sin_ = 0;
   detail::LowPassCoefficient<T> a_acc_, a_rest_, a_bias_, a_ref_, a_learn_, a_heading_,
       a_heading_fast_, a_candidate_;
+  detail::ButterworthLowPass<T> acc_bw_;
 };
 
 }  // namespace mimu::fusion
