@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mimu/eval/benchmark.hpp"
+#include "mimu/eval/compare.hpp"
 #include "mimu/fusion/registry.hpp"
 #include "mimu/io/readers.hpp"
 
@@ -86,9 +87,8 @@ TEST(Broad, Ekf2RegressionOnTunedAndHeldOutTrials) {
     EXPECT_NEAR(res_f[i].errors.total_rmse_deg, res[i].errors.total_rmse_deg, 0.05) << res[i].name;
 }
 
-/// The default filter on all 17 trials: beats VQF's published 2.59 degrees
-/// (mean total RMSE, VQF defaults) with one parameter set, on the trials it
-/// was tuned on and on those it was not.
+/// The default filter on all 17 trials: beats VQF (reference/vqf.json, VQF
+/// defaults) with one parameter set, in the mean and on at least 12 trials.
 TEST(Broad, RobustFilterRegressionOnAllTrials) {
   if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
   eval::RunOptions opt;  // the default filter: robust, double
@@ -103,11 +103,15 @@ TEST(Broad, RobustFilterRegressionOnAllTrials) {
     if (r.name.find("_disturbed_") != std::string::npos) disturbed.push_back(r);
   }
   // Bounds: the measured figures (README, "Accuracy") plus 0.05 degree.
-  EXPECT_LT(eval::mean_errors(res).total_rmse_deg, 1.913 /* measured 1.863 */);
-  EXPECT_LT(eval::mean_errors(res).heading_rmse_deg, 1.728 /* measured 1.678 */);
-  EXPECT_LT(eval::mean_errors(res).inclination_rmse_deg, 0.789 /* measured 0.739 */);
-  EXPECT_LT(eval::mean_errors(held_out).total_rmse_deg, 1.773 /* measured 1.723 */);
-  EXPECT_LT(eval::mean_errors(disturbed).total_rmse_deg, 1.968 /* measured 1.918 */);
+  EXPECT_LT(eval::mean_errors(res).total_rmse_deg, 1.902 /* measured 1.852 */);
+  EXPECT_LT(eval::mean_errors(res).heading_rmse_deg, 1.724 /* measured 1.674 */);
+  EXPECT_LT(eval::mean_errors(res).inclination_rmse_deg, 0.765 /* measured 0.715 */);
+  EXPECT_LT(eval::mean_errors(held_out).total_rmse_deg, 1.660 /* measured 1.610 */);
+  EXPECT_LT(eval::mean_errors(disturbed).total_rmse_deg, 1.919 /* measured 1.869 */);
+  const auto cmp = eval::compare_with_reference(
+      res, eval::read_reference_figures(kBroad + "/reference/vqf.json"));
+  EXPECT_EQ(cmp.trials.size(), 17u);
+  EXPECT_GE(cmp.wins, 12) << "trials where the robust filter beats VQF (measured 16)";
   // The float build agrees with the double build on real data.
   opt.single_precision = true;
   const auto res_f = eval::evaluate_trials(all_trials(), opt, 2);
@@ -121,7 +125,33 @@ TEST(Broad, RobustFilterSixDKeepsInclination) {
   eval::RunOptions opt;
   opt.use_magnetometer = false;
   const auto m = eval::mean_errors(eval::evaluate_trials(all_trials(), opt, 2));
-  EXPECT_LT(m.inclination_rmse_deg, 0.789 /* measured 0.739 */);
+  EXPECT_LT(m.inclination_rmse_deg, 0.765 /* measured 0.715 in 9D */);
+}
+
+/// The backward (time-reversed) pass of an offline run integrates each gyro
+/// sample over its own interval: on BROAD its inclination is then no worse
+/// than the forward pass's (with the gyro one sample off it was 1.07 deg
+/// against 0.74).
+TEST(Broad, BackwardPassInclinationMatchesForward) {
+  if (!have_broad()) GTEST_SKIP() << "BROAD data not found at " << kBroad;
+  std::vector<io::Recording> recs;
+  for (const auto& r : all_trials()) {
+    const auto n = eval::trial_name(r.source);
+    if (n == "10_undisturbed_slow_translation_A" || n == "21_undisturbed_fast_combined")
+      recs.push_back(r);
+  }
+  ASSERT_EQ(recs.size(), 2u);
+  for (const auto& r : recs) {
+    eval::RunOptions opt;
+    const auto fwd = eval::run_filter(r, opt);
+    opt.offline = true;
+    const auto off = eval::run_filter(r, opt);
+    const auto ef = eval::broad_errors(fwd.quat, r.ref_quat, r.movement);
+    const auto eo = eval::broad_errors(off.quat, r.ref_quat, r.movement);
+    // The blend of forward and backward is no worse in inclination than
+    // the forward pass alone.
+    EXPECT_LT(eo.inclination_rmse_deg, ef.inclination_rmse_deg + 0.02) << r.source;
+  }
 }
 
 TEST(Broad, ShippedDefaultsAreTheTunerOutput) {

@@ -36,18 +36,18 @@ std::vector<TunedParameter> default_tuned_parameters(const std::string& filter) 
             {"/init_duration_s", 0.05, 20.0},
             {"/p0", 1e-8, 1.0}};
   if (filter == "robust")
-    // Four parameters, each a physical trade-off the data has to settle:
-    // tau_acc, the mean delay of the specific-force low-pass (body
-    // acceleration leaking through against residual gyro drift during the
-    // delay); tau_mag, the heading time constant in a clean field
+    // Three parameters, each a physical trade-off the data has to settle:
+    // tau_mag, the heading time constant in a clean field
     // (magnetometer noise and local field variation against gyro drift);
     // mag_confidence_norm, the norm deviation that doubles it; and
-    // mag_norm_threshold, the deviation beyond which the field is rejected. Not tuned: the gyro's
+    // mag_norm_threshold, the deviation beyond which the field is rejected.
+    // Not tuned: tau_acc stays at VQF's 3 s (the mean delay of the
+    // specific-force low-pass; tuned for total RMSE it shrinks and trades
+    // inclination in translation for heading). Not tuned: the gyro's
     // own properties (bias prior, clamp, noise at rest, random walk: datasheet or Allan deviation)
     // and what counts as rest (tuned on BROAD, whose rests are real rests,
     // the thresholds grow until a slow steady turn counts as rest).
-    return {{"/tau_acc", 1.0, 10.0},
-            {"/tau_mag", 2.0, 100.0},
+    return {{"/tau_mag", 2.0, 100.0},
             {"/mag_confidence_norm", 0.005, 0.5},
             {"/mag_norm_threshold", 0.02, 1.0}};
   if (filter == "madgwick") return {{"/beta", 1e-4, 2.0}};
