@@ -1,5 +1,7 @@
 #include "mimu/eval/offline.hpp"
 
+#include <cmath>
+
 #include "mimu/fusion/registry.hpp"
 #include "mimu/math/euler.hpp"
 
@@ -92,7 +94,17 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
     Eigen::Vector4d qb = back[i];
     if (qb.dot(est.quat[i]) < 0) qb = -qb;  // the same rotation, nearer sign
     // Normalised linear blend: slerp to second order for estimates degrees apart.
-    est.quat[i] = math::quat_normalized<double>((wf * est.quat[i] + wb * qb) / (wf + wb));
+    const Eigen::Vector4d qf = est.quat[i];
+    Eigen::Vector4d q = math::quat_normalized<double>((wf * qf + wb * qb) / (wf + wb));
+    if (opt.offline_heading_forward) {
+      // Inclination from the blend, heading (the turn about the vertical)
+      // from the forward pass: the twist about ENU z of q_f (x) conj(q).
+      const Eigen::Vector4d d = math::quat_multiply<double>(qf, math::quat_conjugate<double>(q));
+      const double tw = std::hypot(d[0], d[3]);
+      if (tw > 1e-12)
+        q = math::quat_multiply<double>(Eigen::Vector4d(d[0] / tw, 0, 0, d[3] / tw), q);
+    }
+    est.quat[i] = q;
     est.flags[i] |= back_flags[i];
   }
   return est;

@@ -31,6 +31,10 @@ struct RunOptions {
   /// Acausal, for recorded data: a forward and a backward (time-reversed)
   /// pass of the same filter, blended per sample. Not for real time.
   bool offline = false;
+  /// Offline only: inclination from the blend of both passes, heading from
+  /// the forward pass alone. On BROAD the backward pass's inclination is as
+  /// good as the forward one's but its heading is worse (README "Offline").
+  bool offline_heading_forward = true;
 };
 
 /// Runs a filter over a recording. Quaternions are relative to ENU; flags are
