@@ -244,6 +244,7 @@ TEST(Robust, RejectsAHardIronDisturbanceAndRecovers) {
   fusion::RobustFilter<double> f;
   fusion::RobustParams no_rejection;
   no_rejection.mag_rejection = false;
+  no_rejection.mag_confidence_norm = 0.0;  // nor the soft down-weighting by the norm
   no_rejection.tau_mag = 1.0;
   fusion::RobustFilter<double> naive(no_rejection);
   bool rejected = false, norm_reason = false, used_during = false;
