@@ -238,14 +238,14 @@ class RobustFilter final : public OrientationFilter<T> {
         // Two cascaded first-order stages of tau/2 each: the same mean delay
         // as one stage of tau, with a steeper roll-off above 1/tau.
         a_acc_(p.tau_acc / 2),
-        acc_bw_(p.tau_acc),
         a_rest_(p.rest_tau_lp),
         a_bias_(p.bias_tau_lp),
         a_ref_(p.mag_ref_tau),
         a_learn_(p.mag_ref_learn_s / 4),
         a_heading_(p.tau_mag),
         a_heading_fast_(std::min(p.mag_fast_tau, p.tau_mag)),
-        a_candidate_(p.mag_new_field_tau) {
+        a_candidate_(p.mag_new_field_tau),
+        acc_bw_(p.tau_acc) {
     reset();
   }
 
