@@ -1,5 +1,7 @@
 #include "mimu/eval/offline.hpp"
 
+#include <cmath>
+
 #include "mimu/fusion/registry.hpp"
 #include "mimu/math/euler.hpp"
 
@@ -35,7 +37,13 @@ std::unique_ptr<fusion::OrientationFilter<T>> run_pass(
   std::int64_t prev_t = 0;
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t i = backward ? n - 1 - k : k;
-    Eigen::Vector3d gyr = rec.gyr[i], acc = rec.acc[i], mag = rec.mag[i];
+    // A gyro sample is the rate over the interval that ends at its time
+    // stamp (the forward pass integrates gyr[i] from t[i-1] to t[i]). Going
+    // back from t[i+1] to t[i] crosses the interval of gyr[i+1], not of
+    // gyr[i]: taking gyr[i] there would put the backward pass one sample
+    // early, which on BROAD cost it 0.35 deg of inclination.
+    const std::size_t gi = backward && i + 1 < n ? i + 1 : i;
+    Eigen::Vector3d gyr = rec.gyr[gi], acc = rec.acc[i], mag = rec.mag[i];
     if (opt.calibration) {
       gyr = opt.calibration->gyr.apply(gyr);
       acc = opt.calibration->acc.apply(acc);
@@ -86,7 +94,17 @@ io::Estimates run_typed(const io::Recording& rec, const RunOptions& opt) {
     Eigen::Vector4d qb = back[i];
     if (qb.dot(est.quat[i]) < 0) qb = -qb;  // the same rotation, nearer sign
     // Normalised linear blend: slerp to second order for estimates degrees apart.
-    est.quat[i] = math::quat_normalized<double>((wf * est.quat[i] + wb * qb) / (wf + wb));
+    const Eigen::Vector4d qf = est.quat[i];
+    Eigen::Vector4d q = math::quat_normalized<double>((wf * qf + wb * qb) / (wf + wb));
+    if (opt.offline_heading_forward) {
+      // Inclination from the blend, heading (the turn about the vertical)
+      // from the forward pass: the twist about ENU z of q_f (x) conj(q).
+      const Eigen::Vector4d d = math::quat_multiply<double>(qf, math::quat_conjugate<double>(q));
+      const double tw = std::hypot(d[0], d[3]);
+      if (tw > 1e-12)
+        q = math::quat_multiply<double>(Eigen::Vector4d(d[0] / tw, 0, 0, d[3] / tw), q);
+    }
+    est.quat[i] = q;
     est.flags[i] |= back_flags[i];
   }
   return est;
