@@ -17,7 +17,7 @@ struct HubLatencyOptions {
   int clients = 4;
   double seconds = 3;
   int runs = 5;
-  std::string filter = "ekf2";
+  std::string filter = "robust";
   int realtime_priority = 0;  // SCHED_FIFO for acquisition, I/O and client threads (0: normal)
 };
 
@@ -34,7 +34,7 @@ struct HubCapacityOptions {
   double seconds = 3;
   int cpu = 0;  // pinned to this core (-1: not pinned)
   int lo = 7, hi = 8192;
-  std::string filter = "ekf2";
+  std::string filter = "robust";
   int realtime_priority = 0;
 };
 

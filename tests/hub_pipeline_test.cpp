@@ -152,7 +152,7 @@ TEST(Pipeline, FusesEveryNodeCloseToTheTruth) {
     // Calibrated (Eq. 4-6) differs from raw: the simulated nodes have S and b.
     EXPECT_GT((last.nodes[i].gyr - last.nodes[i].raw.gyr).norm(), 1e-6);
   }
-  EXPECT_EQ(p.status().filter, "ekf2");
+  EXPECT_EQ(p.status().filter, "robust");
 }
 
 TEST(Pipeline, FlagsAndCountsFaultsAndPicksUpANodeThatReturns) {

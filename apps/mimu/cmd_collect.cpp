@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/net/clock_sync.hpp"
 #include "mimu/net/collector.hpp"
 #include "mimu/net/stream_publisher.hpp"
@@ -94,13 +95,6 @@ void publish_paced(const net::BrokerAddress& broker, BenchHub& hub, const BenchH
     published.fetch_add(1, std::memory_order_relaxed);
   }
   pub.wait_acknowledged(std::chrono::seconds(10));
-}
-
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
 }
 
 void print_status(const net::CollectorStatus& st, double elapsed_s) {
@@ -207,15 +201,15 @@ void run_collect(const CollectArgs& a) {
                               {"frames_received", received},
                               {"frames_lost", lost + (sent - std::min(sent, received))},
                               {"released_late", st.released_late},
-                              {"merged_lag_p50_ms", percentile(lags_ms, 0.5)},
-                              {"merged_lag_p99_ms", percentile(lags_ms, 0.99)},
+                              {"merged_lag_p50_ms", math::percentile(lags_ms, 0.5)},
+                              {"merged_lag_p99_ms", math::percentile(lags_ms, 0.99)},
                               {"rows_written", st.rows_written}};
   std::vector<double> sync_abs;
   for (const auto& h : hubs)
     for (double e : h.sync_error_us) sync_abs.push_back(std::abs(e));
   if (a.bench_sync) {
-    j["sync_error_p50_us"] = percentile(sync_abs, 0.5);
-    j["sync_error_p99_us"] = percentile(sync_abs, 0.99);
+    j["sync_error_p50_us"] = math::percentile(sync_abs, 0.5);
+    j["sync_error_p99_us"] = math::percentile(sync_abs, 0.99);
     j["sync_error_max_us"] =
         sync_abs.empty() ? 0.0 : *std::max_element(sync_abs.begin(), sync_abs.end());
   }
@@ -228,8 +222,8 @@ void run_collect(const CollectArgs& a) {
         "  merged stream lag (release - frame time): p50 {:.2f} ms, p99 {:.2f} ms\n",
         a.bench_hubs, a.bench_nodes, a.bench_rate, a.duration_s,
         a.bench_hubs * a.bench_nodes * a.bench_rate, sent, received,
-        j["frames_lost"].get<std::uint64_t>(), st.released_late, percentile(lags_ms, 0.5),
-        percentile(lags_ms, 0.99));
+        j["frames_lost"].get<std::uint64_t>(), st.released_late, math::percentile(lags_ms, 0.5),
+        math::percentile(lags_ms, 0.99));
     if (a.bench_sync)
       fmt::print(
           "  clock sync to hub00 (clocks +-5 s, +-100 ppm): frame time error p50 {:.1f} us, "

@@ -15,6 +15,7 @@
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/io/writers.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/plot/plot.hpp"
 #include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
@@ -58,9 +59,9 @@ plot::Figure node_figure(const std::string& node, const io::Recording& rec,
       const auto ee = math::euler_zxy_from_quat<double>(est.quat[i]);
       const double tv[] = {et.yaw, et.pitch, et.roll}, ev[] = {ee.yaw, ee.pitch, ee.roll};
       truth.x.push_back(t);
-      truth.y.push_back(tv[k] * 180.0 / M_PI);
+      truth.y.push_back(tv[k] * math::kDegPerRad);
       estimate.x.push_back(t);
-      estimate.y.push_back(ev[k] * 180.0 / M_PI);
+      estimate.y.push_back(ev[k] * math::kDegPerRad);
     }
     p.series = {truth, estimate};
     fig.panels.push_back(p);

@@ -38,7 +38,7 @@ struct HubArgs {
   int nodes = 7;
   double rate = 1000;
   bool rate_given = false;
-  std::string filter = "ekf2";
+  std::string filter = "robust";
   std::string params_file;
   std::string address = "127.0.0.1";
   int port = 7878;

@@ -10,11 +10,11 @@
 #include <sstream>
 
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::body {
 namespace {
 
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 using File = std::unique_ptr<std::FILE, int (*)(std::FILE*)>;
 
 void write_joint(std::FILE* f, const BodyModel& m, std::size_t i, int depth) {
@@ -48,11 +48,11 @@ void write_joint(std::FILE* f, const BodyModel& m, std::size_t i, int depth) {
 // The three ZXY angles (degrees) of a rotation: the channel values.
 std::array<double, 3> zxy_deg(const Quatd& q) {
   const auto e = math::euler_zxy_from_quat<double>(q);
-  return {e.yaw * kRadToDeg, e.pitch * kRadToDeg, e.roll * kRadToDeg};
+  return {e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad, e.roll * math::kDegPerRad};
 }
 
 Quatd axis_quat(char axis, double deg) {
-  const double h = 0.5 * deg / kRadToDeg;
+  const double h = 0.5 * deg / math::kDegPerRad;
   Quatd q(std::cos(h), 0, 0, 0);
   q[1 + (axis - 'X')] = std::sin(h);
   return q;

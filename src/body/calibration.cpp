@@ -1,4 +1,5 @@
 #include "mimu/body/calibration.hpp"
+#include "mimu/math/units.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -17,7 +18,6 @@ namespace {
 using nlohmann::json;
 using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 
 struct Span {
   std::size_t begin = 0, end = 0;
@@ -220,7 +220,7 @@ HingeFit fit_hinge_axis(const std::vector<Vec3>& g1, const std::vector<Vec3>& g2
       best.j2 = unit_from_angles(p[2], p[3]);
     }
   }
-  best.residual_dps = n > 0 ? std::sqrt(best_cost / static_cast<double>(n)) * kRadToDeg : 0;
+  best.residual_dps = n > 0 ? std::sqrt(best_cost / static_cast<double>(n)) * math::kDegPerRad : 0;
   return best;
 }
 
@@ -246,7 +246,7 @@ BodyCalibration calibrate_static(const BodyModel& model,
       acc2 += (node.acc[k] - f).squaredNorm();
     }
     const double count = static_cast<double>(s.end - s.begin);
-    const double gyr_rms = std::sqrt(gyr2 / count) * kRadToDeg,
+    const double gyr_rms = std::sqrt(gyr2 / count) * math::kDegPerRad,
                  acc_spread = std::sqrt(acc2 / count);
     if (gyr_rms > opt.max_rest_gyro_dps || acc_spread > opt.max_rest_acc_spread || f.norm() < 5.0)
       throw BodyError(fmt::format(
@@ -267,13 +267,15 @@ BodyCalibration calibrate_static(const BodyModel& model,
             "{}: segment '{}': node_axes.anterior is {:.0f} deg from vertical in the static "
             "pose: the nominal strapping does not fit node '{}' (check node_axes)",
             model.source, seg.name,
-            std::acos(std::min(1.0, std::abs(seg.node_anterior.dot(y)))) * kRadToDeg, node.name));
+            std::acos(std::min(1.0, std::abs(seg.node_anterior.dot(y)))) * math::kDegPerRad,
+            node.name));
       x.normalize();
       sc.frame_source = "nominal";
-      if (seg.node_superior.dot(y) < std::cos(45.0 / kRadToDeg))
+      if (seg.node_superior.dot(y) < std::cos(45.0 / math::kDegPerRad))
         cal.warnings.push_back(fmt::format(
             "segment '{}': gravity is {:.0f} deg from node_axes.superior in the static pose",
-            seg.name, std::acos(std::clamp(seg.node_superior.dot(y), -1.0, 1.0)) * kRadToDeg));
+            seg.name,
+            std::acos(std::clamp(seg.node_superior.dot(y), -1.0, 1.0)) * math::kDegPerRad));
     } else {
       x = any_perpendicular(y);
       sc.frame_source = "gravity only";
@@ -357,7 +359,7 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
         const double d = g1[k].cross(pc1).norm() - g2[k].cross(pc2).norm();
         e += d * d;
       }
-      fit.residual_dps = std::sqrt(e / static_cast<double>(g1.size())) * kRadToDeg;
+      fit.residual_dps = std::sqrt(e / static_cast<double>(g1.size())) * math::kDegPerRad;
     } else {
       fit = fit_hinge_axis(g1, g2, pc1, pc2);
     }
@@ -393,7 +395,7 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
         for (int sc : {1, -1}) {
           std::vector<double> f(ap.size());
           for (std::size_t k = 0; k < ap.size(); ++k)
-            f[k] = k_sign * (sc * ac[k] - sp * ap[k]) * kRadToDeg;
+            f[k] = k_sign * (sc * ac[k] - sp * ap[k]) * math::kDegPerRad;
           std::sort(f.begin(), f.end());
           const double p5 = f[f.size() / 20], p95 = f[f.size() * 19 / 20];
           const double score = p95 - std::abs(p5);
@@ -411,7 +413,7 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
       const double r = fit.j2.dot(g2[k]) - fit.j1.dot(g1[k]);
       rate2 += r * r;
     }
-    const double rate_dps = std::sqrt(rate2 / static_cast<double>(g1.size())) * kRadToDeg;
+    const double rate_dps = std::sqrt(rate2 / static_cast<double>(g1.size())) * math::kDegPerRad;
     const double share = 1 - std::pow(fit.residual_dps / std::max(rate_dps, 1e-9), 2);
     // Absolute sign: the nominal strapping where there is one, else the
     // one-way bending above (knee and elbow), else the shank's (ankle).
@@ -467,7 +469,7 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
       SegmentCalibration& sc = cal.segments[i];
       if (z_axis[i].norm() > 0) continue;  // a knee's shank axis beats the ankle's
       const Mat3 r = math::rotation_matrix<double>(sc.q_segment_in_sensor);
-      const double angle = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * kRadToDeg;
+      const double angle = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * math::kDegPerRad;
       if (angle < opt.min_axis_angle_deg)
         throw BodyError(fmt::format(
             "{}: the functional axis on segment '{}' is only {:.0f} deg from its long axis "
@@ -517,7 +519,7 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
       y.normalize();
       sc.q_segment_in_sensor = frame_quat(y.cross(j), y, j);
       sc.functional = true;
-      sc.axis_angle_deg = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * kRadToDeg;
+      sc.axis_angle_deg = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * math::kDegPerRad;
       sc.frame_source =
           fmt::format("functional (from {} through the N-pose)", fmt::join(from, ", "));
     }
@@ -542,7 +544,7 @@ json to_json(const BodyCalibration& cal) {
     e["node"] = s.node;
     const Quatd& q = s.q_segment_in_sensor;
     e["q_segment_in_sensor"] = {q[0], q[1], q[2], q[3]};
-    e["heading_offset_deg"] = s.heading_offset_rad * kRadToDeg;
+    e["heading_offset_deg"] = s.heading_offset_rad * math::kDegPerRad;
     e["functional"] = s.functional;
     if (!s.frame_source.empty()) e["frame_source"] = s.frame_source;
     if (s.functional) e["axis_to_long_axis_deg"] = s.axis_angle_deg;
@@ -606,7 +608,7 @@ BodyCalibration calibration_from_json(const json& j, const std::string& source,
     s.q_segment_in_sensor /= norm;
     if (e.contains("heading_offset_deg"))
       s.heading_offset_rad =
-          number(e.at("heading_offset_deg"), w + "heading_offset_deg") / kRadToDeg;
+          number(e.at("heading_offset_deg"), w + "heading_offset_deg") / math::kDegPerRad;
     if (e.contains("functional")) {
       if (!e.at("functional").is_boolean()) fail(w + "functional", "expected true or false");
       s.functional = e.at("functional").get<bool>();

@@ -5,13 +5,10 @@
 #include <numbers>
 
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::body {
-namespace {
-
-constexpr double kDeg = 180.0 / std::numbers::pi;
-
-}  // namespace
+namespace {}  // namespace
 
 const std::array<const char*, 3>& joint_channel_names(JointType t) {
   static const std::array<const char*, 3> hip = {"flexion", "adduction", "internal_rotation"};
@@ -44,7 +41,8 @@ JointAngles joint_angles(JointType type, Side side, const Quatd& q_proximal,
   const Quatd rel = math::quat_multiply<double>(math::quat_conjugate<double>(q_proximal), q_distal);
   // R = Rz(yaw) Rx(pitch) Ry(roll): a = yaw, b = pitch, c = roll.
   const auto e = math::euler_zxy_from_quat<double>(rel);
-  const double a = e.yaw * kDeg, b = e.pitch * kDeg, c = e.roll * kDeg;
+  const double a = e.yaw * math::kDegPerRad, b = e.pitch * math::kDegPerRad,
+               c = e.roll * math::kDegPerRad;
   const double m = side == Side::kLeft ? -1.0 : 1.0;  // mirror for the left side
   JointAngles out;
   switch (type) {
@@ -78,11 +76,11 @@ std::array<double, 3> shoulder_yxy(const Quatd& q_thorax, const Quatd& q_humerus
   if (std::sin(b) < 1e-9) {
     // Arm along the thorax's long axis: plane of elevation undefined; all of
     // the rotation is axial.
-    return {0.0, 0.0, std::atan2(r(0, 2), r(0, 0)) * kDeg};
+    return {0.0, 0.0, std::atan2(r(0, 2), r(0, 0)) * math::kDegPerRad};
   }
   const double a = std::atan2(r(0, 1), r(2, 1));
   const double c = std::atan2(r(1, 0), -r(1, 2));
-  return {a * kDeg, b * kDeg, c * kDeg};
+  return {a * math::kDegPerRad, b * math::kDegPerRad, c * math::kDegPerRad};
 }
 
 }  // namespace mimu::body

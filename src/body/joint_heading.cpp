@@ -1,4 +1,5 @@
 #include "mimu/body/joint_heading.hpp"
+#include "mimu/math/units.hpp"
 
 #include <fmt/format.h>
 
@@ -10,11 +11,6 @@ namespace mimu::body {
 namespace {
 
 using Vec3 = Eigen::Vector3d;
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-
-double wrap(double a) {
-  return std::remainder(a, 2 * std::numbers::pi);
-}
 
 Quatd about_vertical(double a) {
   return Quatd(std::cos(0.5 * a), 0, 0, std::sin(0.5 * a));
@@ -47,15 +43,15 @@ JointHeadingReport correct_joint_headings(const BodyModel& model, SegmentOrienta
       const double hp = std::hypot(zp.x(), zp.y()), hc = std::hypot(zc.x(), zc.y());
       const double w = std::min(hp, hc);
       if (w > 0.1) {
-        const double d = wrap(std::atan2(zp.y(), zp.x()) - std::atan2(zc.y(), zc.x()));
-        psi = wrap(psi + std::min(1.0, dt / opt.time_constant_s) * w * d);
+        const double d = math::wrap_angle(std::atan2(zp.y(), zp.x()) - std::atan2(zc.y(), zc.x()));
+        psi = math::wrap_angle(psi + std::min(1.0, dt / opt.time_constant_s) * w * d);
       }
       qc[k] = math::quat_multiply<double>(about_vertical(psi), qc[k]);
       worst = std::max(worst, std::abs(psi));
     }
     rep.joints.push_back(s.joint);
-    rep.final_deg.push_back(psi * kRadToDeg);
-    rep.max_abs_deg.push_back(worst * kRadToDeg);
+    rep.final_deg.push_back(psi * math::kDegPerRad);
+    rep.max_abs_deg.push_back(worst * math::kDegPerRad);
   }
   return rep;
 }
@@ -83,7 +79,7 @@ void reset_headings_at(SegmentOrientationTable& seg, double from_s, double to_s)
     mean[i] = std::atan2(sy, sx);
   }
   for (std::size_t i = 1; i < seg.quats.size(); ++i) {
-    const Quatd r = about_vertical(wrap(mean[0] - mean[i]));
+    const Quatd r = about_vertical(math::wrap_angle(mean[0] - mean[i]));
     for (auto& q : seg.quats[i]) q = math::quat_multiply<double>(r, q);
   }
 }

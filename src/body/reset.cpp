@@ -1,17 +1,10 @@
 #include "mimu/body/reset.hpp"
+#include "mimu/math/units.hpp"
 
 #include <cmath>
 #include <numbers>
 
 namespace mimu::body {
-namespace {
-
-double wrap(double a) {
-  return std::remainder(a, 2 * std::numbers::pi);
-}
-
-}  // namespace
-
 double segment_heading(const Quatd& q_segment) {
   const Eigen::Vector3d x = math::rotate<double>(q_segment, Eigen::Vector3d::UnitX());
   return std::atan2(x.y(), x.x());
@@ -21,7 +14,8 @@ void reset_node_heading(BodyCalibration& cal, std::size_t i, const Quatd& q_sens
                         double target_rad) {
   if (i >= cal.segments.size()) throw BodyError("reset_node_heading: segment index out of range");
   const double now = segment_heading(cal.segment_orientation(i, q_sensor));
-  cal.segments[i].heading_offset_rad = wrap(cal.segments[i].heading_offset_rad + target_rad - now);
+  cal.segments[i].heading_offset_rad =
+      math::wrap_angle(cal.segments[i].heading_offset_rad + target_rad - now);
 }
 
 void reset_body_heading(BodyCalibration& cal, const std::vector<Quatd>& q_sensors,

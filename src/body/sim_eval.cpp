@@ -9,13 +9,12 @@
 #include <thread>
 
 #include "mimu/io/recording_writer.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu::body {
 namespace {
-
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 
 // Runs fn(i) for every i < n on this thread and one helper (the node
 // simulations and fusions are independent; the machine has 2 cores). The
@@ -166,13 +165,13 @@ SessionEvaluation evaluate_session(const SimSession& s, bool functional) {
       sum += a * a;
     }
     ev.segment_error_deg.push_back(
-        end > from ? std::sqrt(sum / static_cast<double>(end - from)) * kRadToDeg : 0.0);
+        end > from ? std::sqrt(sum / static_cast<double>(end - from)) * math::kDegPerRad : 0.0);
   }
   for (std::size_t i = 0; i < ev.calibration.segments.size(); ++i)
     ev.mount_error_deg.push_back(
         math::quat_angle_between<double>(ev.calibration.segments[i].q_segment_in_sensor,
                                          s.truth_segment_in_sensor[i]) *
-        kRadToDeg);
+        math::kDegPerRad);
   return ev;
 }
 

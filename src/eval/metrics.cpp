@@ -6,11 +6,11 @@
 
 #include "mimu/math/euler.hpp"
 #include "mimu/math/quaternion.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::eval {
 
 namespace {
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 double clamp_unit(double x) {
   return std::clamp(x, -1.0, 1.0);
@@ -31,9 +31,9 @@ ErrorAngles error_angles(const Eigen::Vector4d& q_est, const Eigen::Vector4d& q_
   const Eigen::Vector4d e = math::quat_multiply<double>(q_est, math::quat_conjugate<double>(q_ref));
   const double w = e[0], z = e[3];
   ErrorAngles a;
-  a.total_deg = 2.0 * std::acos(clamp_unit(std::abs(w))) * kRadToDeg;
-  a.heading_deg = 2.0 * std::atan(std::abs(z / w)) * kRadToDeg;
-  a.inclination_deg = 2.0 * std::acos(clamp_unit(std::sqrt(w * w + z * z))) * kRadToDeg;
+  a.total_deg = 2.0 * std::acos(clamp_unit(std::abs(w))) * math::kDegPerRad;
+  a.heading_deg = 2.0 * std::atan(std::abs(z / w)) * math::kDegPerRad;
+  a.inclination_deg = 2.0 * std::acos(clamp_unit(std::sqrt(w * w + z * z))) * math::kDegPerRad;
   return a;
 }
 
@@ -75,13 +75,14 @@ Table2 table2_bands(const std::vector<Eigen::Vector4d>& q_est,
   for (std::size_t i = 0; i < n; ++i) {
     if (!q_ref[i].allFinite() || !q_est[i].allFinite()) continue;
     const std::size_t lo = i >= half ? i - half : 0, hi = std::min(n, i + half + 1);
-    const double r_dps = (prefix[hi] - prefix[lo]) / static_cast<double>(hi - lo) * kRadToDeg;
+    const double r_dps =
+        (prefix[hi] - prefix[lo]) / static_cast<double>(hi - lo) * math::kDegPerRad;
     const int cls = r_dps < opt.rest_below_dps ? 0 : (r_dps > opt.fast_above_dps ? 2 : 1);
     const auto ee = math::euler_zxy_from_quat<double>(q_est[i]);
     const auto er = math::euler_zxy_from_quat<double>(q_ref[i]);
-    yaw[cls].push_back(std::abs(math::wrap_angle(ee.yaw - er.yaw)) * kRadToDeg);
-    pitch[cls].push_back(std::abs(math::wrap_angle(ee.pitch - er.pitch)) * kRadToDeg);
-    roll[cls].push_back(std::abs(math::wrap_angle(ee.roll - er.roll)) * kRadToDeg);
+    yaw[cls].push_back(std::abs(math::wrap_angle(ee.yaw - er.yaw)) * math::kDegPerRad);
+    pitch[cls].push_back(std::abs(math::wrap_angle(ee.pitch - er.pitch)) * math::kDegPerRad);
+    roll[cls].push_back(std::abs(math::wrap_angle(ee.roll - er.roll)) * math::kDegPerRad);
   }
   Table2 t;
   Band* bands[3] = {&t.rest, &t.slow, &t.fast};

@@ -4,6 +4,7 @@
 
 #include "mimu/fusion/registry.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::eval {
 
@@ -119,11 +120,11 @@ io::Estimates run_filter(const io::Recording& rec, const RunOptions& opt) {
 void express_estimates(io::Estimates& est, math::EarthFrame frame) {
   est.frame = math::earth_frame_name(frame);
   est.euler_zxy.resize(est.quat.size());
-  constexpr double kDeg = 180.0 / M_PI;
   for (std::size_t i = 0; i < est.quat.size(); ++i) {
     est.quat[i] = math::express_in_frame<double>(est.quat[i], frame);
     const auto e = math::euler_zxy_from_quat<double>(est.quat[i]);
-    est.euler_zxy[i] = Eigen::Vector3d(e.yaw * kDeg, e.pitch * kDeg, e.roll * kDeg);
+    est.euler_zxy[i] = Eigen::Vector3d(e.yaw * math::kDegPerRad, e.pitch * math::kDegPerRad,
+                                       e.roll * math::kDegPerRad);
   }
 }
 

@@ -3,13 +3,13 @@
 #include <cmath>
 #include <numbers>
 
+#include "mimu/math/units.hpp"
 #include "mimu/sim/random.hpp"
 
 namespace mimu::sim {
 namespace {
 
 constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180.0;
 const Vec3 kX(1, 0, 0), kY(0, 1, 0), kZ(0, 0, 1);
 
 // A periodic bump of the phase (von Mises shape), peak 1 at phase c: value
@@ -73,8 +73,8 @@ Val hip_abduction(double phi) {
 // angle(t) = e(t) * curve(phi(t)) in radians, with its time derivative.
 RotState scaled_axis(const Vec3& axis, double sign, const Val& c, double e, double de,
                      double dphi) {
-  const double a = sign * kDeg * e * c.v;
-  const double da = sign * kDeg * (de * c.v + e * c.d * dphi);
+  const double a = sign * math::kRadPerDeg * e * c.v;
+  const double da = sign * math::kRadPerDeg * (de * c.v + e * c.d * dphi);
   return axis_rotation(axis, a, da);
 }
 
@@ -135,10 +135,10 @@ void GaitModel::functional_angles(double t, Phase& ph) const {
       // leg stands straight.
       humps(tau, fs_.swing_s, fs_.swings, g, dg);
       ph.functional = true;
-      ph.hip[side] = 40 * kDeg * g;
-      ph.dhip[side] = 40 * kDeg * dg;
-      ph.knee[side] = 45 * kDeg * g * g;
-      ph.dknee[side] = 45 * kDeg * 2 * g * dg;
+      ph.hip[side] = 40 * math::kRadPerDeg * g;
+      ph.dhip[side] = 40 * math::kRadPerDeg * dg;
+      ph.knee[side] = 45 * math::kRadPerDeg * g * g;
+      ph.dknee[side] = 45 * math::kRadPerDeg * 2 * g * dg;
       return;
     }
     tau -= fs_.swing_s + fs_.pause_s;
@@ -148,12 +148,12 @@ void GaitModel::functional_angles(double t, Phase& ph) const {
     humps(tau, fs_.squat_s, fs_.squats, g, dg);
     ph.functional = true;
     for (int side = 0; side < 2; ++side) {
-      ph.hip[side] = 70 * kDeg * g;
-      ph.dhip[side] = 70 * kDeg * dg;
-      ph.knee[side] = 100 * kDeg * g;
-      ph.dknee[side] = 100 * kDeg * dg;
-      ph.ankle[side] = 30 * kDeg * g;
-      ph.dankle[side] = 30 * kDeg * dg;
+      ph.hip[side] = 70 * math::kRadPerDeg * g;
+      ph.dhip[side] = 70 * math::kRadPerDeg * dg;
+      ph.knee[side] = 100 * math::kRadPerDeg * g;
+      ph.dknee[side] = 100 * math::kRadPerDeg * dg;
+      ph.ankle[side] = 30 * math::kRadPerDeg * g;
+      ph.dankle[side] = 30 * math::kRadPerDeg * dg;
     }
   }
 }
@@ -162,10 +162,11 @@ LegAngles GaitModel::leg_angles(int side, double t) const {
   const Phase ph = phase(t);
   const double phi = ph.phi + 0.5 * side;
   LegAngles a;
-  a.hip_flexion = ph.e * hip_flexion(p_.kind, phi).v + ph.hip[side] / kDeg;
+  a.hip_flexion = ph.e * hip_flexion(p_.kind, phi).v + ph.hip[side] / math::kRadPerDeg;
   a.hip_abduction = ph.e * hip_abduction(phi).v;
-  a.knee_flexion = ph.e * knee_flexion(p_.kind, phi).v + ph.knee[side] / kDeg;
-  a.ankle_dorsiflexion = ph.e * ankle_dorsiflexion(p_.kind, phi).v + ph.ankle[side] / kDeg;
+  a.knee_flexion = ph.e * knee_flexion(p_.kind, phi).v + ph.knee[side] / math::kRadPerDeg;
+  a.ankle_dorsiflexion =
+      ph.e * ankle_dorsiflexion(p_.kind, phi).v + ph.ankle[side] / math::kRadPerDeg;
   return a;
 }
 
@@ -174,8 +175,8 @@ RotState GaitModel::pelvis(const Phase& ph) const {
   // obliquity (about the forward x), all with the stride.
   const double amp = p_.kind == GaitKind::kWalking ? 1.0 : 1.5;
   const Val rot = cosine(ph.phi, 0.0, 5 * amp);
-  const double a = ph.psi + kDeg * ph.e * rot.v;
-  const double da = ph.dpsi + kDeg * (ph.de * rot.v + ph.e * rot.d * ph.dphi);
+  const double a = ph.psi + math::kRadPerDeg * ph.e * rot.v;
+  const double da = ph.dpsi + math::kRadPerDeg * (ph.de * rot.v + ph.e * rot.d * ph.dphi);
   RotState st = axis_rotation(kZ, a, da);
   st = compose(st, scaled_axis(kY, 1, cosine(ph.phi, 0.1, 2 * amp, 2), ph.e, ph.de, ph.dphi));
   st = compose(st, scaled_axis(kX, 1, cosine(ph.phi, 0.25, 4 * amp), ph.e, ph.de, ph.dphi));

@@ -31,6 +31,7 @@
 
 #include "mimu/fusion/filter.hpp"
 #include "mimu/fusion/initial_orientation.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::fusion {
 
@@ -196,7 +197,7 @@ struct InitAverages {
   T up_dot_sum = 0;  // sum of m_hat . a_hat
   int m_count = 0;
 
-  T g_avg() const { return g_count > 0 ? g_sum / T(g_count) : T(9.81); }
+  T g_avg() const { return g_count > 0 ? g_sum / T(g_count) : T(math::kStandardGravity); }
   T m_norm_avg() const { return m_count > 0 ? m_norm_sum / T(m_count) : T(0); }
   void add_mag(const Vec3<T>& mag, const Vec3<T>& m_hat, const Vec3<T>& acc) {
     m_norm_sum += mag.norm();

@@ -80,6 +80,7 @@
 
 #include "mimu/fusion/filter.hpp"
 #include "mimu/fusion/initial_orientation.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::fusion {
 
@@ -341,6 +342,8 @@ class RobustFilter final : public OrientationFilter<T> {
  private:
   static constexpr double kPi = 3.14159265358979323846;
   static T deg(double d) { return T(d * kPi / 180.0); }  // construction only: double maths
+  // Arguments are within a turn or two of the range: a loop, not fmod (a
+  // library call in software float on the node; math::wrap_angle elsewhere).
   static T wrap(T a) {
     const T pi = T(kPi);
     while (a > pi) a -= T(2) * pi;
@@ -365,7 +368,9 @@ class RobustFilter final : public OrientationFilter<T> {
     // A first sample taken during a tap or a jolt would start the filter
     // tens of degrees off: wait (up to half a second) for one near 1 g.
     start_wait_ += dt;
-    if (std::abs(in.acc.norm() - T(9.81)) > T(0.1 * 9.81) && start_wait_ < T(0.5)) return;
+    if (std::abs(in.acc.norm() - T(math::kStandardGravity)) > T(0.1 * math::kStandardGravity) &&
+        start_wait_ < T(0.5))
+      return;
     Quat<T> q = math::identity_quat<T>();
     if (p_.start_from_first_sample) {
       if (!(mag_ok && orientation_from_acc_mag(in.acc, in.mag, q))) orientation_from_acc(in.acc, q);
@@ -411,7 +416,8 @@ class RobustFilter final : public OrientationFilter<T> {
   /// earth-frame rotation vector.
   Vec3 correct_inclination(const Vec3& acc, T dt) {
     s_.inclination_correction = 0;
-    if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(9.81)) > c_.acc_reject) return Vec3::Zero();
+    if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(math::kStandardGravity)) > c_.acc_reject)
+      return Vec3::Zero();
     const Vec3 a_g = math::rotate(q_gyro_, acc);
     if (p_.acc_butterworth) {
       acc_bw_.update(a_g, dt);

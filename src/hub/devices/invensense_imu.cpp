@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "mimu/hub/devices/sensor_registers.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::hub {
 namespace r = reg::invensense;
@@ -179,7 +180,7 @@ ImuSample InvenSenseImu::decode(const std::uint8_t* p) const {
   auto s16 = [&](int i) { return static_cast<std::int16_t>((p[i] << 8) | p[i + 1]); };
   ImuSample s;
   const double acc_scale = kStandardGravity / accel_lsb_per_g(accel_fs_);
-  const double gyr_scale = std::numbers::pi / 180.0 / gyro_lsb_per_dps(gyro_fs_);
+  const double gyr_scale = math::kRadPerDeg / gyro_lsb_per_dps(gyro_fs_);
   for (int k = 0; k < 3; ++k) {
     s.acc[k] = s16(2 * k) * acc_scale;
     s.gyr[k] = s16(8 + 2 * k) * gyr_scale;

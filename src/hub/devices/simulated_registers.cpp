@@ -8,6 +8,7 @@
 
 #include "mimu/hub/devices/invensense_imu.hpp"
 #include "mimu/hub/devices/sensor_registers.hpp"
+#include "mimu/math/units.hpp"
 
 namespace mimu::hub {
 namespace r = reg::invensense;
@@ -111,8 +112,8 @@ void SimulatedInvenSense::sample(const math::Vec3<double>& gyr, const math::Vec3
   if (asleep()) return;
   const int gfs = (regs_[r::kGyroConfig] >> 3) & 3;
   const int afs = (regs_[r::kAccelConfig] >> 3) & 3;
-  const double g_lsb = gyro_lsb_per_dps(gfs) * 180.0 / std::numbers::pi;  // per rad/s
-  const double a_lsb = accel_lsb_per_g(afs) / kStandardGravity;           // per m/s^2
+  const double g_lsb = gyro_lsb_per_dps(gfs) * math::kDegPerRad;  // per rad/s
+  const double a_lsb = accel_lsb_per_g(afs) / kStandardGravity;   // per m/s^2
   std::array<std::uint8_t, 14> p{};
   auto put = [&](int at, std::int16_t v) {
     p[static_cast<std::size_t>(at)] = static_cast<std::uint8_t>((v >> 8) & 0xFF);

@@ -42,7 +42,7 @@ std::int64_t hub_now_ns();
 bool make_thread_realtime(int priority);
 
 struct PipelineOptions {
-  std::string filter = "ekf2";
+  std::string filter = "robust";
   nlohmann::json filter_params = nlohmann::json::object();
   double speed = 1.0;  // tick pacing: 1 real time, 2 twice as fast, 0 as fast as possible
   bool start_running = true;
