@@ -9,6 +9,7 @@
 
 #include "mimu/hub/hub.hpp"
 #include "mimu/hub/server/hub_client.hpp"
+#include "mimu/math/percentile.hpp"
 #include "mimu/math/units.hpp"
 
 namespace mimu::bench {

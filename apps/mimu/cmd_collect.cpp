@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "mimu/math/percentile.hpp"
 #include "mimu/math/units.hpp"
 #include "mimu/net/clock_sync.hpp"
 #include "mimu/net/collector.hpp"

@@ -8,6 +8,7 @@
 
 #include "mimu/exp/experiments.hpp"
 #include "mimu/io/recording.hpp"
+#include "mimu/math/percentile.hpp"
 #include "mimu/math/units.hpp"
 #include "mimu/plot/plot.hpp"
 #include "mimu/sim/scenario.hpp"

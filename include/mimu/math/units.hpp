@@ -1,14 +1,11 @@
-// Units and the small numeric helpers every layer uses: degrees and radians,
-// standard gravity, angle wrapping, percentiles of a sample. One definition
-// each, so that no file carries its own (and a 180/pi never stands in for a
-// pi/180).
+// Units every layer uses: degrees and radians, standard gravity, angle
+// wrapping. One definition each, so that no file carries its own (and a
+// 180/pi never stands in for a pi/180). Header-only and allocation-free: the
+// node firmware builds it.
 #pragma once
 
-#include <algorithm>
 #include <cmath>
-#include <cstddef>
 #include <numbers>
-#include <vector>
 
 namespace mimu::math {
 
@@ -42,18 +39,6 @@ T wrap_angle(T a) {
 template <typename T>
 T wrap_angle_deg(T a) {
   return rad_to_deg(wrap_angle(deg_to_rad(a)));
-}
-
-/// The p-quantile (0 <= p <= 1) of the finite values of v, linearly
-/// interpolated between order statistics; NaN when none is finite.
-inline double percentile(std::vector<double> v, double p) {
-  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = std::clamp(p, 0.0, 1.0) * static_cast<double>(v.size() - 1);
-  const auto i = static_cast<std::size_t>(pos);
-  const double u = pos - static_cast<double>(i);
-  return i + 1 < v.size() ? (1 - u) * v[i] + u * v[i + 1] : v[i];
 }
 
 }  // namespace mimu::math
