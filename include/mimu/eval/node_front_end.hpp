@@ -51,16 +51,10 @@ template <typename T>
 class NodeFrontEnd {
  public:
   /// Throws fusion::ParamError for an unknown filter or bad parameters.
-  explicit NodeFrontEnd(const NodeFrontEndOptions& opt,
-                        const sensor::NodeCalibration& calibration = {})
-      : opt_(opt),
-        calibration_(calibration),
-        filter_(fusion::make_filter<T>(opt.filter, opt.params)),
-        bias_(fusion::gyro_bias_params_from_json(opt.gyro_bias_params)),
-        use_bias_(
-            opt.static_gyro_bias.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter))),
-        skip_repeats_(opt.repeated_mag_as_missing.value_or(
-            fusion::skips_repeated_magnetometer_by_default(opt.filter))) {}
+  /// Without a calibration the readings are taken as calibrated already.
+  explicit NodeFrontEnd(const NodeFrontEndOptions& opt) : NodeFrontEnd(opt, {}, false) {}
+  NodeFrontEnd(const NodeFrontEndOptions& opt, const sensor::NodeCalibration& calibration)
+      : NodeFrontEnd(opt, calibration, true) {}
 
   /// One raw sample (device time in ns, as recorded; a NaN magnetometer or
   /// has_mag false: no magnetometer reading). Returns the calibrated sample.
@@ -68,9 +62,9 @@ class NodeFrontEnd {
                         const Eigen::Vector3d& acc_raw, const Eigen::Vector3d& mag_raw,
                         bool has_mag) {
     FrontEndSample out;
-    out.gyr = calibration_.gyr.apply(gyr_raw);
-    out.acc = calibration_.acc.apply(acc_raw);
-    out.mag = calibration_.mag.apply(mag_raw);
+    out.gyr = calibrate_ ? calibration_.gyr.apply(gyr_raw) : gyr_raw;
+    out.acc = calibrate_ ? calibration_.acc.apply(acc_raw) : acc_raw;
+    out.mag = calibrate_ ? calibration_.mag.apply(mag_raw) : mag_raw;
     has_mag = has_mag && !mag_raw.array().isNaN().all();
     // A held row repeats the row processed just before it (in a backward pass
     // the last row of a run of equal rows comes first); a row without a
@@ -95,7 +89,10 @@ class NodeFrontEnd {
   }
 
   /// A new calibration from the next sample on.
-  void set_calibration(const sensor::NodeCalibration& c) { calibration_ = c; }
+  void set_calibration(const sensor::NodeCalibration& c) {
+    calibration_ = c;
+    calibrate_ = true;
+  }
   const sensor::NodeCalibration& calibration() const { return calibration_; }
 
   fusion::OrientationFilter<T>& filter() { return *filter_; }
@@ -105,8 +102,21 @@ class NodeFrontEnd {
   std::int64_t last_time_ns() const { return prev_t_ns_; }
 
  private:
+  NodeFrontEnd(const NodeFrontEndOptions& opt, const sensor::NodeCalibration& calibration,
+               bool calibrate)
+      : opt_(opt),
+        calibration_(calibration),
+        calibrate_(calibrate),
+        filter_(fusion::make_filter<T>(opt.filter, opt.params)),
+        bias_(fusion::gyro_bias_params_from_json(opt.gyro_bias_params)),
+        use_bias_(
+            opt.static_gyro_bias.value_or(fusion::uses_static_gyro_bias_by_default(opt.filter))),
+        skip_repeats_(opt.repeated_mag_as_missing.value_or(
+            fusion::skips_repeated_magnetometer_by_default(opt.filter))) {}
+
   NodeFrontEndOptions opt_;
   sensor::NodeCalibration calibration_;
+  bool calibrate_;
   std::unique_ptr<fusion::OrientationFilter<T>> filter_;
   fusion::StaticGyroBias<T> bias_;
   bool use_bias_;
