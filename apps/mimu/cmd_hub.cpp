@@ -6,7 +6,9 @@
 
 #include <filesystem>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <thread>
 
@@ -17,6 +19,7 @@
 #include "mimu/hub/server/hub_client.hpp"
 #include "mimu/hub/server/token.hpp"
 #include "mimu/math/euler.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/net/hub_publisher.hpp"
 
 #ifdef MIMU_HAVE_BENCH
@@ -105,16 +108,20 @@ struct Watcher {
           next_print += std::chrono::seconds(1);
           std::sort(lat.begin(), lat.end());
           const double p50 = lat.empty() ? 0 : lat[lat.size() / 2];
-          fmt::print("watch: {} frames/s, dropped {}, latency p50 {:.0f} us\n", in_second, dropped,
-                     p50);
+          fmt::print(
+              "watch: {} frames/s, dropped {}, latency p50 {:.0f} us (q = [w x y z]: sensor "
+              "frame to ENU)\n",
+              in_second, dropped, p50);
+          // Quaternions and the tilt of each sensor's z axis from the
+          // vertical: both continuous in every pose. (ZXY Euler angles are
+          // singular at pitch +-90 deg, where a thigh sensor hangs.)
           for (std::size_t i = 0; i < nodes; ++i) {
             const Eigen::Vector4d q(last[i][0], last[i][1], last[i][2], last[i][3]);
-            const auto e = math::euler_zxy_from_quat<double>(q);
-            fmt::print(
-                "  {:<12} q=[{:+.3f} {:+.3f} {:+.3f} {:+.3f}]  yaw {:+7.1f}  pitch {:+6.1f}  "
-                "roll {:+6.1f} deg\n",
-                i < names.size() ? names[i] : std::to_string(i), q[0], q[1], q[2], q[3],
-                e.yaw * 180 / M_PI, e.pitch * 180 / M_PI, e.roll * 180 / M_PI);
+            const Eigen::Vector3d z = math::rotate<double>(q, Eigen::Vector3d::UnitZ());
+            const double tilt = std::acos(std::clamp(z.z(), -1.0, 1.0)) * math::kDegPerRad;
+            fmt::print("  {:<12} q=[{:+.3f} {:+.3f} {:+.3f} {:+.3f}]  z tilt {:5.1f} deg\n",
+                       i < names.size() ? names[i] : std::to_string(i), q[0], q[1], q[2], q[3],
+                       tilt);
           }
           std::fflush(stdout);
           in_second = 0;
@@ -250,8 +257,8 @@ int run_hub(const HubArgs& a) {
         mqtt_sink->frames_written() - lost, mqtt_sink->dropped(), lost);
   }
   fmt::print(
-      "mimu hub: stopped after {} ticks ({} late), max tick lag {:.2f} ms, mean work {:.1f} "
-      "us per tick\n",
+      "mimu hub: stopped after {} ticks ({} late: started more than one period after their "
+      "deadline, none lost), max tick lag {:.2f} ms, mean work {:.1f} us per tick\n",
       st["ticks"].get<std::uint64_t>(), st["late_ticks"].get<std::uint64_t>(),
       st["max_lag_ms"].get<double>(), st["mean_tick_work_us"].get<double>());
   if (st["recording"].value("active", false))
