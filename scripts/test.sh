@@ -25,7 +25,10 @@ stage "clang-format"
 bash scripts/check_format.sh
 
 stage "ASan/UBSan build"
-cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIMU_SANITIZE=ON \
+# -O1: the sanitizers' recommended level, and about a third less compile
+# time than -O2 for the Eigen-heavy sources; NDEBUG as in a release.
+cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DMIMU_SANITIZE=ON \
   -DMIMU_WERROR=ON -DMIMU_FIRMWARE=ON -DMIMU_PYTHON=ON -DPython3_EXECUTABLE=/usr/bin/python3
 stage "clang-tidy"
 tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
