@@ -12,6 +12,7 @@
 #include <memory>
 #include <numbers>
 
+#include "helpers/cli_run.hpp"
 #include "mimu/body/bvh.hpp"
 #include "mimu/body/recording_store.hpp"
 #include "mimu/body/sim_eval.hpp"
@@ -22,19 +23,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliResult {
-  int status;
-  std::string output;
-};
+using mimu::test::CliResult;
 
 CliResult run(const std::string& args) {
-  const std::string cmd = std::string(MIMU_CLI_PATH) + " " + args + " 2>&1";
-  std::unique_ptr<FILE, int (*)(FILE*)> p(popen(cmd.c_str(), "r"), pclose);
-  std::string out;
-  char buf[512];
-  while (std::fgets(buf, sizeof buf, p.get()) != nullptr) out += buf;
-  const int status = pclose(p.release());
-  return {status, out};
+  return mimu::test::run_cli(args);
 }
 
 class BodyCli : public ::testing::Test {

@@ -18,6 +18,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "helpers/cli_run.hpp"
 #include "mimu/body/calibration.hpp"
 #include "mimu/math/quaternion.hpp"
 
@@ -25,18 +26,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliResult {
-  int status;
-  std::string output;
-};
+using mimu::test::CliResult;
 
 CliResult run(const std::string& args) {
-  const std::string cmd = std::string(MIMU_CLI_PATH) + " " + args + " 2>&1";
-  std::unique_ptr<FILE, int (*)(FILE*)> p(popen(cmd.c_str(), "r"), pclose);
-  std::string out;
-  char buf[512];
-  while (std::fgets(buf, sizeof buf, p.get()) != nullptr) out += buf;
-  return {pclose(p.release()), out};
+  return mimu::test::run_cli(args);
 }
 
 const fs::path kData = fs::path(MIMU_SOURCE_DIR) / ".." / "shared" / "data" / "qmt";

@@ -7,6 +7,7 @@
 
 #include "mimu/eval/metrics.hpp"
 #include "mimu/eval/offline.hpp"
+#include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace mimu {
@@ -20,16 +21,7 @@ io::Recording handheld_session() {
   c.calibrated = true;
   c.seed = 11;
   const sim::Scenario sc = sim::build_scenario(c);
-  const sim::NodeOutput o = sim::simulate_node(sc, 0, sim::sim_options(c));
-  io::Recording r;
-  r.sampling_rate_hz = c.rate_hz;
-  r.time_ns = o.time_ns;
-  r.gyr = o.gyr;
-  r.acc = o.acc;
-  r.mag = o.mag;
-  r.ref_quat = o.quat;
-  r.movement = o.movement;
-  return r;
+  return sim::to_recording(sim::simulate_node(sc, 0, sim::sim_options(c)));
 }
 
 /// Error angle (deg) of the estimate at sample i.
