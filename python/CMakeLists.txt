@@ -29,25 +29,13 @@ set(MIMU_PYTHON_INSTALL_DIR
 install(TARGETS _mimu LIBRARY DESTINATION ${MIMU_PYTHON_INSTALL_DIR}/mimu COMPONENT python)
 install(FILES ${MIMU_PY_FILES} DESTINATION ${MIMU_PYTHON_INSTALL_DIR}/mimu COMPONENT python)
 
-# In a sanitizer build the module is instrumented too; Debian's python3 is
-# not, so the ASan runtime must be loaded first (LD_PRELOAD) and leak
-# detection stays off (CPython frees little at exit by design). The suite
-# then runs the same instrumented library code as the C++ tests, with no
-# second build.
-set(MIMU_PY_ENV "")
-if(MIMU_SANITIZE)
-  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so
-                  OUTPUT_VARIABLE _asan OUTPUT_STRIP_TRAILING_WHITESPACE)
-  set(MIMU_PY_ENV "LD_PRELOAD=${_asan};ASAN_OPTIONS=detect_leaks=0")
-endif()
-
 # pytest on the real BROAD trials, against the CLI of the same build.
 add_test(NAME python_pytest
          COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
                  ${CMAKE_CURRENT_SOURCE_DIR}/tests
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_pytest PROPERTIES TIMEOUT 600 ENVIRONMENT
-  "${MIMU_PY_ENV};PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};MIMU_BROAD_DIR=${MIMU_BROAD_DIR};MIMU_CLI_PATH=$<TARGET_FILE:mimu_cli>;MIMU_SOURCE_DIR=${PROJECT_SOURCE_DIR};MPLBACKEND=Agg")
+  "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};MIMU_BROAD_DIR=${MIMU_BROAD_DIR};MIMU_CLI_PATH=$<TARGET_FILE:mimu_cli>;MIMU_SOURCE_DIR=${PROJECT_SOURCE_DIR};MPLBACKEND=Agg")
 
 # The install itself: into a temporary prefix, then `import mimu` from
 # another folder with only that prefix on the path.
@@ -56,4 +44,3 @@ add_test(NAME python_install
                  -DPREFIX=${CMAKE_CURRENT_BINARY_DIR}/install-test
                  -DPYTHON=${Python3_EXECUTABLE} -DSITE=${MIMU_PYTHON_INSTALL_DIR}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/install_check.cmake)
-set_tests_properties(python_install PROPERTIES ENVIRONMENT "${MIMU_PY_ENV}")

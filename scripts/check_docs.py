@@ -78,8 +78,13 @@ def check(tokens):
             continue
         words = ()
         j = i + 1
-        while j < len(tokens) and tokens[j] in subcommands(words):
-            words = words + (tokens[j],)
+        while j < len(tokens):
+            # "angles|bvh|sto" names alternatives: each must be a subcommand,
+            # and the options after it are checked against the first.
+            alts = tokens[j].split("|")
+            if not all(a in subcommands(words) for a in alts):
+                break
+            words = words + (alts[0],)
             j += 1
         if not words:
             if j < len(tokens) and re.fullmatch(r"[a-z][a-z-]+", tokens[j]) and subcommands(()):

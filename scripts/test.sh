@@ -8,9 +8,13 @@
 # 2. The AddressSanitizer + UndefinedBehaviorSanitizer build with -Werror:
 #    library, CLI, GoogleTest suites, firmware under QEMU (MIMU_FIRMWARE=ON
 #    makes a missing cross toolchain a configure error, not a skipped test),
-#    libFuzzer runs, the Python module and its pytest suite (in the same
-#    instrumented build: python/CMakeLists.txt preloads the ASan runtime),
-#    the web page in headless Chromium; all under CTest.
+#    libFuzzer runs, the web page in headless Chromium; all under CTest.
+#    Then the Python module in an uninstrumented Release build (build-py:
+#    library, CLI and module only) and its pytest suite: an ASan-built
+#    extension cannot run in Debian's uninstrumented python3 (with the ASan
+#    runtime preloaded the suite still ends silently at its first test that
+#    raises from C++). The C++ code the module calls is what the suite above
+#    runs.
 # 3. With MIMU_TEST_TSAN=1: a ThreadSanitizer build of the threaded layers'
 #    suites (CTest label `tsan`: hub, net, security) and their run.
 #
@@ -29,7 +33,7 @@ stage "ASan/UBSan build"
 # time than -O2 for the Eigen-heavy sources; NDEBUG as in a release.
 cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DMIMU_SANITIZE=ON \
-  -DMIMU_WERROR=ON -DMIMU_FIRMWARE=ON -DMIMU_PYTHON=ON -DPython3_EXECUTABLE=/usr/bin/python3
+  -DMIMU_WERROR=ON -DMIMU_FIRMWARE=ON -DMIMU_PYTHON=OFF
 stage "clang-tidy"
 tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
 "$tidy" -p build-test --quiet --warnings-as-errors='*' --extra-arg=-Wno-unknown-warning-option \
@@ -37,6 +41,13 @@ tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
 cmake --build build-test -j"$jobs"
 stage "CTest (ASan/UBSan)"
 ctest --test-dir build-test --output-on-failure -j"$jobs"
+
+stage "Python module (Release) and pytest"
+cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=Release -DMIMU_PYTHON=ON \
+  -DPython3_EXECUTABLE=/usr/bin/python3 -DMIMU_BUILD_TESTS=OFF -DMIMU_BUILD_BENCH=OFF \
+  -DMIMU_FIRMWARE=OFF -DMIMU_WEB=OFF
+cmake --build build-py -j"$jobs" --target mimu_python mimu_cli
+ctest --test-dir build-py --output-on-failure
 
 if [ "${MIMU_TEST_TSAN:-0}" != 1 ]; then
   stage "done"

@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -79,6 +80,10 @@ struct HubProcess {
         rlimit rl{static_cast<rlim_t>(max_fds), static_cast<rlim_t>(max_fds)};
         setrlimit(RLIMIT_NOFILE, &rl);
       }
+      // Under AddressSanitizer freed memory sits in a quarantine (256 MB by
+      // default) and counts in the RSS; without it the RSS is what the hub
+      // keeps, which is what the memory bounds below are about.
+      ::setenv("ASAN_OPTIONS", "quarantine_size_mb=0:detect_leaks=0", 1);
       std::FILE* f = std::freopen(out.c_str(), "w", stdout);
       std::FILE* g = std::freopen((dir / "hub.err").c_str(), "w", stderr);
       (void)f;
@@ -441,8 +446,15 @@ TEST(SecurityHub, RunningOutOfFileDescriptorsDoesNotSpin) {
   const double used = hub.cpu_s() - c0;
   EXPECT_LT(used, 0.8) << "the hub used " << used << " s of CPU in 2 s while out of descriptors";
   for (int fd : fds) ::close(fd);
-  std::this_thread::sleep_for(1500ms);
-  const json st = json::parse(body_of(get(hub.port, "/api/status")));
+  // Served again once the descriptors are back: the accept back-off is at
+  // most 1 s; an instrumented build needs longer to close 64 sessions.
+  std::string status;
+  for (int i = 0; i < 20 && status.empty(); ++i) {
+    std::this_thread::sleep_for(500ms);
+    status = body_of(get(hub.port, "/api/status"));
+  }
+  ASSERT_FALSE(status.empty()) << "the hub did not serve within 10 s of the descriptors' return";
+  const json st = json::parse(status);
   EXPECT_GE(st["server"]["accept_errors"].get<int>(), 1) << st.dump();
   expect_serving(hub);
 }
