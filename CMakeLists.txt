@@ -46,8 +46,12 @@ if(MIMU_SANITIZE AND MIMU_TSAN)
 endif()
 # Sanitizer builds: line tables only (-g1: file and line in every report, a
 # fraction of full debug info's compile time and size).
+# UBSan's vptr check is left out: it probes an object's memory through a
+# pipe, so once the process is out of file descriptors (the hub's accept
+# back-off, tested in security_hub_test) every virtual call is reported as an
+# invalid vptr. ASan and every other UBSan check stay.
 if(MIMU_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined -g1)
   add_link_options(-fsanitize=address,undefined)
 endif()

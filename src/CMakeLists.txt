@@ -84,15 +84,6 @@ mimu_layer(hub_recording FOLDERS hub/recording DEPS mimu_hub_acquisition)
 mimu_layer(hub_plugins FOLDERS hub/plugins DEPS mimu_hub_acquisition ${CMAKE_DL_LIBS})
 mimu_layer(hub_server FOLDERS hub/server DEPS mimu_hub_recording mimu_hub_plugins
            PRIVATE_DEPS Boost::headers)
-if(MIMU_SANITIZE)
-  # UBSan's vptr check probes the object's memory through a pipe; with the
-  # process out of file descriptors (the accept back-off, tested in
-  # security_hub_test) the probe fails and every virtual call through
-  # Boost.System's error categories is reported as an invalid vptr. The
-  # server is the layer that meets EMFILE; it keeps ASan and every other
-  # UBSan check.
-  target_compile_options(mimu_hub_server PRIVATE -fno-sanitize=vptr)
-endif()
 mimu_layer(hub FOLDERS hub DEPS mimu_hub_server)
 # Many hubs: MQTT streams, clock sync between hubs, merge by time.
 mimu_layer(net FOLDERS net DEPS mimu_hub_acquisition PRIVATE_DEPS ${MOSQUITTO_LIBRARY})
