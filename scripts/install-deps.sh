@@ -11,7 +11,7 @@ apt-get install -y -qq --no-install-recommends \
   gnuplot-nox \
   libmosquitto-dev mosquitto \
   python3 python3-dev python3-numpy python3-pytest python3-matplotlib pybind11-dev \
-  libboost-dev clang-14 libclang-rt-14-dev \
+  libboost-dev clang-14 libclang-rt-14-dev clang-format-14 clang-tidy-14 \
   >/dev/null
 # The hub's web page (web/, docs/web.md): node and npm bundle it, Debian's
 # chromium runs its end-to-end test. A node that already brings its own npm
