@@ -11,6 +11,7 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "helpers/cli_run.hpp"
 #include "mimu/exp/align.hpp"
 #include "mimu/io/readers.hpp"
 #include "mimu/io/recording_writer.hpp"
@@ -32,12 +33,9 @@ Vector4d rotation(const Vector3d& axis, double deg) {
 }
 
 std::string run(const std::string& cmd, int& status) {
-  std::unique_ptr<FILE, int (*)(FILE*)> p(popen((cmd + " 2>&1").c_str(), "r"), pclose);
-  std::string out;
-  char buf[512];
-  while (p && std::fgets(buf, sizeof buf, p.get())) out += buf;
-  status = pclose(p.release());
-  return out;
+  auto r = mimu::test::run_command(cmd);
+  status = r.status;
+  return r.output;
 }
 
 struct Session {

@@ -25,6 +25,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "helpers/cli_run.hpp"
 #include "mimu/calib/allan_report.hpp"
 #include "mimu/calib/inertial_calibration.hpp"
 #include "mimu/calib/least_squares.hpp"
@@ -353,12 +354,9 @@ TEST(CalibStorage, BadInputNamesFileAndField) {
 }
 
 std::string run(const std::string& cmd, int& status) {
-  std::unique_ptr<FILE, int (*)(FILE*)> p(popen((cmd + " 2>&1").c_str(), "r"), pclose);
-  std::string out;
-  char buf[512];
-  while (p && std::fgets(buf, sizeof buf, p.get())) out += buf;
-  status = pclose(p.release());
-  return out;
+  auto r = mimu::test::run_command(cmd);
+  status = r.status;
+  return r.output;
 }
 
 double yaml_value(const std::string& text, const std::string& key) {
