@@ -85,6 +85,9 @@ if(Python3_Interpreter_FOUND)
   add_test(NAME architecture_doc
            COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py --doc
                    ${CMAKE_BINARY_DIR}/layers.txt ${PROJECT_SOURCE_DIR}/docs/architecture.md)
+  # docs/api.md has an entry for every public header (scripts/check_api_doc.py).
+  add_test(NAME api_doc COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_api_doc.py
+                                ${PROJECT_SOURCE_DIR})
 endif()
 # One version number: CHANGELOG.md's newest entry and `mimu --version` name
 # the project's version.
