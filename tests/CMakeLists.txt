@@ -4,10 +4,18 @@ file(GLOB MIMU_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test
 if(NOT MIMU_FIRMWARE)
   list(FILTER MIMU_TEST_SOURCES EXCLUDE REGEX "/firmware_test\\.cpp$")
 endif()
+set(pch_owner "")
 foreach(src ${MIMU_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE mimu GTest::gtest_main mimu_warnings)
+  # One precompiled header for every suite (same flags), built once.
+  if(MIMU_PCH AND NOT pch_owner)
+    mimu_use_pch(${name} <gtest/gtest.h>)
+    set(pch_owner ${name})
+  elseif(MIMU_PCH)
+    target_precompile_headers(${name} REUSE_FROM ${pch_owner})
+  endif()
   target_include_directories(${name} PRIVATE ${HDF5_INCLUDE_DIRS})
   target_link_libraries(${name} PRIVATE ${HDF5_C_LIBRARIES})
   target_compile_definitions(${name} PRIVATE
@@ -100,4 +108,8 @@ add_test(NAME version
 if(Python3_Interpreter_FOUND)
   add_test(NAME docs_options COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_docs.py
                                      $<TARGET_FILE:mimu_cli> ${PROJECT_SOURCE_DIR})
+  # A hub client written from docs/protocol.md alone, against a real hub.
+  add_test(NAME docs_client COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/docs_client.py
+                                    $<TARGET_FILE:mimu_cli>)
+  set_tests_properties(docs_client PROPERTIES TIMEOUT 180 LABELS "docs_client;tsan")
 endif()
