@@ -10,7 +10,8 @@
 #    makes a missing cross toolchain a configure error, not a skipped test),
 #    libFuzzer runs, the web page in headless Chromium; all under CTest.
 #    Then the Python module in an uninstrumented Release build (build-py:
-#    library, CLI and module only) and its pytest suite: an ASan-built
+#    the module and the layers it links; its tests run the sanitizer build's
+#    CLI) and its pytest suite: an ASan-built
 #    extension cannot run in Debian's uninstrumented python3 (with the ASan
 #    runtime preloaded the suite still ends silently at its first test that
 #    raises from C++). The C++ code the module calls is what the suite above
@@ -43,10 +44,12 @@ stage "CTest (ASan/UBSan)"
 ctest --test-dir build-test --output-on-failure -j"$jobs"
 
 stage "Python module (Release) and pytest"
+# Only the module and the layers it links are compiled again; its tests run
+# the sanitizer build's CLI.
 cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=Release -DMIMU_PYTHON=ON \
   -DPython3_EXECUTABLE=/usr/bin/python3 -DMIMU_BUILD_TESTS=OFF -DMIMU_BUILD_BENCH=OFF \
-  -DMIMU_FIRMWARE=OFF -DMIMU_WEB=OFF
-cmake --build build-py -j"$jobs" --target mimu_python mimu_cli
+  -DMIMU_FIRMWARE=OFF -DMIMU_WEB=OFF -DMIMU_PYTHON_TEST_CLI="$PWD/build-test/apps/mimu/mimu"
+cmake --build build-py -j"$jobs" --target mimu_python
 ctest --test-dir build-py --output-on-failure
 
 if [ "${MIMU_TEST_TSAN:-0}" != 1 ]; then

@@ -61,7 +61,7 @@ plot::Series angle_series(const std::string& label, const std::vector<double>& t
 
 /// A symmetric axis bound that holds 99.5 % of |v| (plus a margin): the few
 /// samples near gimbal lock, where yaw and roll are ill-defined, would
-/// otherwise set the scale of the error insets.
+/// otherwise set the scale of the error panel.
 double robust_bound(const std::vector<double>& v) {
   std::vector<double> a;
   for (double x : v)
@@ -108,12 +108,19 @@ void plot_orientation(const PlotArgs& a) {
   plot::Figure fig;
   fig.title = fmt::format("{}: {} against the optical reference (ZXY Euler angles)",
                           eval::trial_name(a.input), f.est.filter);
-  fig.panel_height = 300;
+  fig.panel_height = 260;
   const char* names[3] = {"yaw", "pitch", "roll"};
+  const char* error_colors[3] = {"#2ca02c", "#1f77b4", "#9467bd"};
+  // The errors get a panel of their own beneath the angles (the paper's
+  // Figs. 10-12 draw them as insets, which hide part of the curves).
+  plot::Panel errors;
+  errors.title = "error (filter - reference)";
+  errors.xlabel = "time (s)";
+  errors.ylabel = "error (deg)";
+  errors.x_max = f.t.back();
   for (int c = 0; c < 3; ++c) {
     plot::Panel p;
     p.title = names[c];
-    p.xlabel = c == 2 ? "time (s)" : "";
     p.x_max = f.t.back();
     p.ylabel = fmt::format("{} (deg)", names[c]);
     auto r = angle_series("reference", f.t, ref[c], k, c != 1);
@@ -123,21 +130,15 @@ void plot_orientation(const PlotArgs& a) {
     e.color = kColors[0];
     e.dashed = true;
     p.series = {r, e};
-    plot::Panel in;
-    in.title = "error (deg)";
-    auto es = angle_series("", f.t, err[c], k, false);
-    es.color = kColors[2];
-    in.series = {es};
-    in.x_max = f.t.back();
-    in.y_max = robust_bound(err[c]);
-    in.y_min = -in.y_max;
-    in.inset_box[0] = 0.52;
-    in.inset_box[1] = 0.40;
-    in.inset_box[2] = 0.32;
-    in.inset_box[3] = 0.43;
-    p.insets.push_back(in);
     fig.panels.push_back(std::move(p));
+    auto es = angle_series(names[c], f.t, err[c], k, false);
+    es.color = error_colors[c];
+    es.line_width = 1;
+    errors.series.push_back(es);
+    errors.y_max = std::max(errors.y_max, robust_bound(err[c]));
   }
+  errors.y_min = -errors.y_max;
+  fig.panels.push_back(std::move(errors));
   plot::write_figure(fig, a.output);
 }
 
@@ -279,8 +280,8 @@ void add_plot_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("plot", "Figures of a recording (PNG or SVG, via gnuplot)");
   cmd->require_subcommand(1);
   add_kind(*cmd, "orientation",
-           "ZXY angles of a filter against the optical reference, error insets (Figs. 10-12)", true,
-           plot_orientation);
+           "ZXY angles of a filter against the optical reference, errors beneath (Figs. 10-12)",
+           true, plot_orientation);
   add_kind(*cmd, "error", "Error angles over time with the counted (disturbance) phases shaded",
            true, plot_error);
   add_kind(*cmd, "allan", "Allan deviation of a static log, with the fitted noise model (Fig. 3)",

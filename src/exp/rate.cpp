@@ -224,12 +224,62 @@ ExperimentResult run_rate(const ExperimentOptions& opt) {
       fmt::format("landing at the end of the gesture, zoomed: accelerometer {} axis", axes[ax_acc]),
       ch.acc, cl.acc, ax_acc, 1.0, "m/s^2", land - 0.015, land + kLandingS));
   const std::string fig8 = out.figure(f8, "fig08_accelerometer.png");
+  // Fig. 9's point (section 6.1): at 100 Hz the rate looks like a fair
+  // sampling of the 1 kHz trajectory, but the first-order integration of
+  // Eq. 10 assumes the angular acceleration constant over a sample interval,
+  // and within one 10 ms interval of a fast gesture it is not. The figure
+  // shows the gesture, then 60 ms around its largest angular acceleration:
+  // the rate, and the angular acceleration at 1 kHz against the one constant
+  // value per 100 Hz interval that the integration assumes.
+  std::vector<double> acc_hi(ch.t.size(), std::nan(""));
+  for (std::size_t k = 1; k + 1 < ch.t.size(); ++k)
+    acc_hi[k] = (ch.gyr[k + 1][ax_gyr] - ch.gyr[k - 1][ax_gyr]) / (ch.t[k + 1] - ch.t[k - 1]) /
+                math::kRadPerDeg;
+  double peak_t = w0, peak_acc = 0;
+  for (std::size_t k = 0; k < ch.t.size(); ++k)
+    if (ch.t[k] >= w0 && ch.t[k] <= w1 && std::abs(acc_hi[k]) > peak_acc) {
+      peak_acc = std::abs(acc_hi[k]);
+      peak_t = ch.t[k];
+    }
+  const double z0 = peak_t - 0.03, z1 = peak_t + 0.03;
+  plot::Series acc_lo;  // one constant value per 100 Hz interval (steps)
+  acc_lo.label = "100 Hz: constant per interval";
+  acc_lo.color = "#d62728";
+  acc_lo.style = "steps";
+  for (std::size_t k = 0; k + 1 < cl.t.size(); ++k) {
+    if (cl.t[k + 1] < z0 || cl.t[k] > z1) continue;
+    acc_lo.x.push_back(cl.t[k]);
+    acc_lo.y.push_back((cl.gyr[k + 1][ax_gyr] - cl.gyr[k][ax_gyr]) / (cl.t[k + 1] - cl.t[k]) /
+                       math::kRadPerDeg);
+  }
+  if (!acc_lo.x.empty()) {  // close the last step
+    acc_lo.x.push_back(acc_lo.x.back() + (cl.t[1] - cl.t[0]));
+    acc_lo.y.push_back(acc_lo.y.back());
+  }
   plot::Figure f9;
-  f9.title = "Fig. 9: rate gyro at 1000 Hz and 100 Hz, fastest gesture";
-  f9.panels.push_back(two_rates(fmt::format("gyro {} axis", axes[ax_gyr]), ch.gyr, cl.gyr, ax_gyr,
-                                1.0 / math::kRadPerDeg, "deg/s"));
-  f9.panels.push_back(
-      two_rates("rate norm |w|", ch.gyr, cl.gyr, -1, 1.0 / math::kRadPerDeg, "deg/s"));
+  f9.title = fmt::format(
+      "Fig. 9: rate gyro at 1000 Hz and 100 Hz, fastest gesture ({:.0f} deg/s): the angular "
+      "acceleration is not constant between 100 Hz samples",
+      fastest);
+  plot::Panel whole = two_rates(fmt::format("gyro {} axis, whole gesture", axes[ax_gyr]), ch.gyr,
+                                cl.gyr, ax_gyr, 1.0 / math::kRadPerDeg, "deg/s");
+  whole.spans.push_back({z0, z1, "zoomed below", "#fde0a8"});
+  f9.panels.push_back(whole);
+  plot::Panel zoom = two_rates(
+      fmt::format("gyro {} axis, 60 ms around the largest angular acceleration", axes[ax_gyr]),
+      ch.gyr, cl.gyr, ax_gyr, 1.0 / math::kRadPerDeg, "deg/s", z0, z1);
+  zoom.x_min = z0;
+  zoom.x_max = z1;
+  f9.panels.push_back(zoom);
+  plot::Panel pa;
+  pa.x_min = z0;
+  pa.x_max = z1;
+  pa.title = "angular acceleration about that axis";
+  pa.xlabel = "time (s)";
+  pa.ylabel = "deg/s^2";
+  pa.series.push_back(series("1000 Hz", ch.t, acc_hi, 1, "#1f77b4", z0, z1));
+  pa.series.push_back(acc_lo);
+  f9.panels.push_back(pa);
   const std::string fig9 = out.figure(f9, "fig09_gyro.png");
 
   plot::Figure fi;

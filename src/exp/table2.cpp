@@ -71,33 +71,40 @@ ExperimentResult run_table2(const ExperimentOptions& opt) {
   fig.panel_height = 300;
   const char* names[] = {"yaw", "pitch", "roll"};
   const double paper[3][3] = {{0.01, 0.5, 5}, {0.0025, 0.25, 4.25}, {0.15, 1.25, 5}};
+  // Classes are categories, not numbers: named tics, and each filter's
+  // points shifted a little within its class so that none hides another.
+  const std::size_t n_marks = rows.size() + 1;
+  auto dodge = [n_marks](std::size_t i, int k) {
+    return k + 0.5 * ((static_cast<double>(i) + 0.5) / static_cast<double>(n_marks) - 0.5);
+  };
   for (int a = 0; a < 3; ++a) {
     plot::Panel p;
-    p.title = fmt::format("{} error band (0 rest, 1 slow, 2 fast)", names[a]);
+    p.title = fmt::format("{} error band", names[a]);
     p.xlabel = "movement class";
     p.ylabel = "+-deg (95 %)";
     p.log_y = true;
-    p.x_min = -0.2;
-    p.x_max = 2.2;
-    for (const Row& r : rows) {
-      plot::Series line;
-      line.label = filter_label(r.name);
-      line.color = filter_color(r.name);
-      line.style = "linespoints";
+    p.x_min = -0.5;
+    p.x_max = 2.5;
+    p.x_tics = {{0, "rest"}, {1, "slow"}, {2, "fast"}};
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const Row& r = rows[i];
+      plot::Series marks;
+      marks.label = filter_label(r.name);
+      marks.color = filter_color(r.name);
+      marks.style = "points pt 7 ps 1.6";
       const eval::Band* b[3] = {&r.t.rest, &r.t.slow, &r.t.fast};
       for (int k = 0; k < 3; ++k) {
-        line.x.push_back(k);
-        line.y.push_back(a == 0 ? b[k]->yaw_deg : a == 1 ? b[k]->pitch_deg : b[k]->roll_deg);
+        marks.x.push_back(dodge(i, k));
+        marks.y.push_back(a == 0 ? b[k]->yaw_deg : a == 1 ? b[k]->pitch_deg : b[k]->roll_deg);
       }
-      p.series.push_back(line);
+      p.series.push_back(marks);
     }
     plot::Series ps;
-    ps.label = "paper (EKF#2, real data)";
+    ps.label = "paper, EKF#2 (real)";
     ps.color = "#000000";
-    ps.dashed = true;
-    ps.style = "linespoints";
+    ps.style = "points pt 6 ps 2";
     for (int k = 0; k < 3; ++k) {
-      ps.x.push_back(k);
+      ps.x.push_back(dodge(rows.size(), k));
       ps.y.push_back(paper[a][k]);
     }
     p.series.push_back(ps);
@@ -130,7 +137,7 @@ rest below {:g} deg/s, fast above {:g} deg/s of the true rate smoothed over
 {:g} s. Samples: rest {}, slow {}, fast {}.
 
 {}
-- `{}`: the bands per class (log scale), a line per filter; dashed, the
+- `{}`: the bands per class (log scale), a mark per filter and class; open circles, the
   paper's EKF#2 on real data with OptiTrack as reference (whose own noise and
   alignment error are part of it: the simulated truth has neither).
 - `figures.json`: the same numbers with sample counts.

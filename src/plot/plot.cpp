@@ -76,6 +76,14 @@ std::string panel_commands(const Panel& p, std::size_t& index) {
                          : "set autoscale x\n";
   s += p.y_min < p.y_max ? fmt::format("set yrange [{:.9g}:{:.9g}]\n", p.y_min, p.y_max)
                          : "set autoscale y\n";
+  if (p.x_tics.empty()) {
+    s += "set xtics autofreq\n";
+  } else {
+    std::string tics;
+    for (const auto& [x, label] : p.x_tics)
+      tics += fmt::format("{}{} {:.9g}", tics.empty() ? "" : ", ", text(label), x);
+    s += "set xtics (" + tics + ")\n";
+  }
   std::string key_entries;
   s += span_objects(p, key_entries);
   std::string plot_cmd = "plot ";
@@ -92,6 +100,11 @@ std::string panel_commands(const Panel& p, std::size_t& index) {
   if (!p.spans.empty()) s += "unset object\n";
   return s;
 }
+
+/// The plot area of every panel spans the same screen columns, whatever the
+/// width of its tic labels or key: stacked panels line up (the key sits in the
+/// right margin).
+constexpr const char* kPanelMargins = "set lmargin at screen 0.075\nset rmargin at screen 0.80\n";
 
 bool has_insets(const Figure& fig) {
   for (const auto& p : fig.panels)
@@ -124,7 +137,8 @@ std::string manual_layout(const Figure& fig, std::size_t& index) {
       bare.insets.clear();
       s += panel_commands(bare, index);
       s += "unset object 1\nset key on\nset tics font ',10'\nset title font ',10' offset 0,0\n"
-           "unset lmargin\nunset rmargin\nunset tmargin\nunset bmargin\n";
+           "unset tmargin\nunset bmargin\n" +
+           std::string(kPanelMargins);
     }
   }
   return s + "unset multiplot\n";
@@ -148,6 +162,7 @@ std::string script(const Figure& fig, const std::string& path, bool png) {
       for (const auto& se : in.series) s += series_data(se, index++);
   }
   s += "set grid\nset key outside right top\n";
+  s += kPanelMargins;
   index = 0;
   if (has_insets(fig)) return s + manual_layout(fig, index);
   const bool multi = fig.panels.size() > 1 || !fig.title.empty();

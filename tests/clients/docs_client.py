@@ -98,7 +98,7 @@ def parse_data(payload):
     return dict(sub=sub, stream=stream, tick=tick, rate=rate, lost=lost, nodes=nodes)
 
 
-def http(port, method, path, body=None, token=None, host="127.0.0.1"):
+def http_request(port, method, path, body=None, token=None, host="127.0.0.1"):
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
     headers = {"Host": host}
     if token:
@@ -168,8 +168,6 @@ def run(port, token):
     r = c.request(3, "set_rate", rate=200)
     check(r["ok"] and r.get("applied") is True and r.get("rate") == 200, f"set_rate {r}")
     check(c.request(4, "status")["rate_hz"] == 200, "status after set_rate shows the old rate")
-    bad = c.request(5, "no_such_op")
-    check(bad["ok"] is False and bad.get("error"), "an unknown op is not refused with an error")
 
     # Orientation stream: unit quaternions, ticks increasing, counters advancing.
     sub = c.request(6, "subscribe", stream="orientation")
@@ -224,18 +222,28 @@ def run(port, token):
     check(m is not None and m[0] == ERROR and "error" in json.loads(m[1]), "length 0 not answered by error")
     check(bad_conn.recv() is None, "the hub kept a connection after a malformed message")
 
+    # An unknown op is malformed input too: an error message, then the close.
+    op_conn = Conn(port)
+    op_conn.send_json(HELLO, {"protocol": "mimu-hub", "version": 1})
+    check(op_conn.recv()[0] == HELLO, "no hello back")
+    op_conn.send_json(REQUEST, {"id": 1, "op": "no_such_op"})
+    m = op_conn.recv()
+    check(m is not None and m[0] == ERROR and "no_such_op" in json.loads(m[1])["error"],
+          "an unknown op is not answered by an error naming it")
+    check(op_conn.recv() is None, "the hub kept a connection after an unknown op")
+
     # HTTP on the same port.
-    code, text = http(port, "GET", "/api/status")
+    code, text = http_request(port, "GET", "/api/status")
     check(code == 200 and json.loads(text)["ok"] is True, f"GET /api/status {code}")
-    code, text = http(port, "PUT", "/api/config", {"rte": 100}, token=token)
+    code, text = http_request(port, "PUT", "/api/config", {"rte": 100}, token=token)
     check(code == 400 and "rte" in text, f"an unknown config key gave {code} {text}")
-    code, _ = http(port, "POST", "/api/config", {"rate": 100})
+    code, _ = http_request(port, "POST", "/api/config", {"rate": 100})
     check(code == 401, f"POST /api/config without a token gave {code}")
-    code, text = http(port, "POST", "/api/config", {"rate": 100}, token=token)
+    code, text = http_request(port, "POST", "/api/config", {"rate": 100}, token=token)
     check(code == 200, f"POST /api/config with the token gave {code} {text}")
-    code, _ = http(port, "GET", "/api/config", host="evil.example")
+    code, _ = http_request(port, "GET", "/api/config", host="evil.example")
     check(code == 421, f"a foreign Host gave {code}")
-    code, _ = http(port, "GET", "/api/stream?hz=0")
+    code, _ = http_request(port, "GET", "/api/stream?hz=0")
     check(code == 400, f"hz=0 gave {code}")
 
     # Server-Sent Events: three events with one quaternion per node.

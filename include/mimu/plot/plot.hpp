@@ -4,6 +4,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace mimu::plot {
@@ -40,6 +41,9 @@ struct Panel {
   // Fixed axis ranges; equal bounds (the default) mean automatic.
   double x_min = 0, x_max = 0, y_min = 0, y_max = 0;
   std::vector<Span> spans;
+  /// Named x positions (a categorical axis, e.g. movement classes); empty:
+  /// numeric tics.
+  std::vector<std::pair<double, std::string>> x_tics;
   /// Small panels drawn on top of this one (as the error insets of the
   /// paper's Figs. 10-12), placed by inset_box; insets of insets are ignored.
   std::vector<Panel> insets;
@@ -48,7 +52,9 @@ struct Panel {
   double inset_box[4] = {0.60, 0.55, 0.30, 0.38};
 };
 
-/// A figure of panels stacked vertically (one column), sharing nothing.
+/// A figure of panels stacked vertically (one column). Every panel's plot
+/// area spans the same horizontal extent (fixed left and right margins, the
+/// key in the right margin), so that stacked panels line up.
 struct Figure {
   std::string title;
   std::vector<Panel> panels;
