@@ -195,7 +195,7 @@ TEST(Ekf2, AdaptiveCovariancesFollowEquations10And13) {
   auto data = testing::simulate(
       math::identity_quat<double>(), [](double) { return Vec3d(0, 0, 2.0); }, 2.0, 100.0);
   for (auto& d : data) f.update(d.sample);
-  const auto st = f.internal_state();  // a copy: the next update changes it
+  const auto st = f.state().internal;  // a copy: the next update changes it
   EXPECT_FALSE(st.initialising);
   EXPECT_NEAR(st.omega_bar_norm, 2.0, 1e-9);
   EXPECT_NEAR(st.q_variance, p.q(2.0), 1e-15);                     // Eq. 10
@@ -209,7 +209,7 @@ TEST(Ekf2, AdaptiveCovariancesFollowEquations10And13) {
   s.t_ns += 10'000'000;
   s.acc += Vec3d(4.0, 0, 0);
   f.update(s);
-  EXPECT_GT(f.internal_state().ra_variance, st.ra_variance);
+  EXPECT_GT(f.state().internal.ra_variance, st.ra_variance);
 }
 
 TEST(Params, JsonIsStrictAndNamesTheField) {

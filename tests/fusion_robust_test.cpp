@@ -1,11 +1,15 @@
 // The robust filter on exact synthetic motion: tracking in float and double,
 // 6D and 9D modes, gyro-bias estimation, rate independence of its time
 // constants, magnetic disturbance flags and ride-through, heading reset,
-// impacts and bad input.
+// impacts and bad input; every filter's state()/set_state(), introspection
+// and seeding.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
+#include <vector>
 
 #include "mimu/fusion/registry.hpp"
 #include "test_motion.hpp"
@@ -422,6 +426,108 @@ TEST(Robust, ParamsAreStrictAndRoundTrip) {
   }
   EXPECT_THROW((void)fusion::make_filter<double>("robust", {{"tau_mag", -1.0}}),
                fusion::ParamError);
+}
+
+}  // namespace
+}  // namespace mimu
+
+namespace mimu {
+namespace {
+
+/// Collects the names a filter reports through the uniform introspection.
+class NameCollector final : public fusion::StateVisitor<double> {
+ public:
+  void scalar(const char* name, double v) override { add(name, std::isfinite(v)); }
+  void vector(const char* name, const Vec3d& v) override { add(name, v.allFinite()); }
+  void flag(const char* name, bool) override { add(name, true); }
+  void matrix(const char* name, const double* d, int rows, int cols) override {
+    bool finite = rows > 0 && cols > 0;
+    for (int i = 0; i < rows * cols; ++i) finite = finite && std::isfinite(d[i]);
+    add(name, finite);
+  }
+  void label(const char* name, const char* v) override { add(name, v != nullptr && *v != '\0'); }
+  std::vector<std::string> names;
+  bool all_finite = true;
+
+ private:
+  void add(const char* name, bool ok) {
+    names.emplace_back(name);
+    all_finite = all_finite && ok;
+  }
+};
+
+bool has(const std::vector<std::string>& v, const char* name) {
+  return std::find(v.begin(), v.end(), name) != v.end();
+}
+
+/// state() / set_state() restore a run exactly: a second filter given the
+/// first one's state halfway continues bit for bit as the first does.
+template <typename Filter>
+void expect_state_restores_run(const std::vector<TruthSample>& data) {
+  Filter a, b;
+  const std::size_t half = data.size() / 2;
+  for (std::size_t i = 0; i < half; ++i) a.update(data[i].sample);
+  b.set_state(a.state());
+  for (std::size_t i = half; i < data.size(); ++i) {
+    a.update(data[i].sample);
+    b.update(data[i].sample);
+    ASSERT_EQ(a.quaternion(), b.quaternion()) << "sample " << i;
+    ASSERT_EQ(a.flags(), b.flags()) << "sample " << i;
+  }
+}
+
+TEST(FilterState, SetStateContinuesARunExactly) {
+  const auto data = testing::simulate(Quatd(1, 0, 0, 0), wobble, 8.0, 200.0);
+  expect_state_restores_run<fusion::RobustFilter<double>>(data);
+  expect_state_restores_run<fusion::Ekf2<double>>(data);
+  expect_state_restores_run<fusion::Ekf1<double>>(data);
+  expect_state_restores_run<fusion::Madgwick<double>>(data);
+  expect_state_restores_run<fusion::Mahony<double>>(data);
+}
+
+TEST(FilterState, EveryFilterReportsItsInternalStatesThroughTheInterface) {
+  const auto data = testing::simulate(Quatd(1, 0, 0, 0), wobble, 3.0, 200.0);
+  for (const std::string& name : fusion::filter_names()) {
+    auto f = fusion::make_filter<double>(name);
+    for (const auto& d : data) f->update(d.sample);
+    NameCollector c;
+    f->visit_internal_states(c);
+    EXPECT_TRUE(c.all_finite) << name;
+    if (name == "robust") {
+      EXPECT_TRUE(has(c.names, "bias") && has(c.names, "mag_ref_norm") && has(c.names, "rest"));
+    } else if (name == "ekf1" || name == "ekf2") {
+      EXPECT_TRUE(has(c.names, "covariance") && has(c.names, "mag_model"));
+    } else if (name == "mahony") {
+      EXPECT_TRUE(has(c.names, "integral_feedback"));
+    } else {
+      EXPECT_TRUE(c.names.empty()) << name;
+    }
+  }
+}
+
+/// A run seeded with what another run learned starts with its bias and field
+/// reference, the bias turned round for a time-reversed run.
+TEST(FilterState, SeedCarriesBiasAndFieldReferenceAcrossRuns) {
+  const Vec3d bias(0.01, -0.02, 0.015);
+  auto data = testing::simulate(
+      Quatd(1, 0, 0, 0), [](double) { return Vec3d::Zero(); }, 6.0, 200.0);
+  for (auto& d : data) d.sample.gyr += bias;
+  auto first = fusion::make_filter<double>("robust");
+  for (const auto& d : data) first->update(d.sample);
+  const fusion::LearnedState<double> learned = first->learned_state();
+  ASSERT_TRUE(learned.has_bias && learned.has_mag_reference);
+  EXPECT_LT((learned.bias - bias).norm(), 0.3 * bias.norm());
+
+  fusion::RobustFilter<double> second;
+  second.seed(learned, true);
+  EXPECT_EQ(second.state().bias, Vec3d(-learned.bias));
+  EXPECT_EQ(second.state().mag_ref_norm, learned.mag_ref_norm);
+  EXPECT_TRUE(second.state().mag_ref_valid);
+  // A filter that learns nothing has nothing to give and ignores a seed.
+  auto madgwick = fusion::make_filter<double>("madgwick");
+  EXPECT_FALSE(madgwick->learned_state().has_bias);
+  madgwick->seed(learned, false);
+  EXPECT_FALSE(madgwick->initialised());
 }
 
 }  // namespace

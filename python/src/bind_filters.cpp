@@ -34,6 +34,28 @@ namespace {
 
 using fusion::OrientationFilter;
 
+/// A filter's internal states (fusion::StateVisitor) as a dict: vectors and
+/// matrices as NumPy arrays, flags as bool, labels as str.
+class DictVisitor final : public fusion::StateVisitor<double> {
+ public:
+  explicit DictVisitor(pyb::dict& d) : d_(d) {}
+  void scalar(const char* name, double value) override { d_[name] = value; }
+  void vector(const char* name, const Eigen::Vector3d& value) override {
+    d_[name] = array_from(value);
+  }
+  void flag(const char* name, bool value) override { d_[name] = value; }
+  void matrix(const char* name, const double* data, int rows, int cols) override {
+    DoubleArray m({pyb::ssize_t(rows), pyb::ssize_t(cols)});
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c) m.mutable_data()[r * cols + c] = data[c * rows + r];
+    d_[name] = m;
+  }
+  void label(const char* name, const char* value) override { d_[name] = value; }
+
+ private:
+  pyb::dict& d_;
+};
+
 class Filter {
  public:
   Filter(const std::string& name, const pyb::object& params, std::optional<bool> static_gyro_bias,
@@ -108,57 +130,12 @@ class Filter {
     d["quaternion"] = quaternion();
     d["flags"] = flags();
     d["initialised"] = initialised();
-    const fusion::OrientationFilter<double>* filter = &front_->filter();
-    if (auto* r = dynamic_cast<const fusion::RobustFilter<double>*>(filter)) {
-      const auto& s = r->state();
-      d["bias"] = array_from(Eigen::Vector3d(s.bias));
-      d["bias_sigma"] = array_from(Eigen::Vector3d(s.bias_sigma));
-      d["rest"] = s.rest;
-      d["rest_duration_s"] = s.rest_duration;
-      d["heading_offset_rad"] = s.heading_offset;
-      d["inclination_correction_rad"] = s.inclination_correction;
-      d["heading_innovation_rad"] = s.heading_innovation;
-      d["mag_norm"] = s.mag_norm;
-      d["mag_dip_rad"] = s.mag_dip;
-      d["mag_ref_norm"] = s.mag_ref_norm;
-      d["mag_ref_dip_rad"] = s.mag_ref_dip;
-      d["mag_ref_valid"] = s.mag_ref_valid;
-      d["mag_disturbed"] = s.mag_disturbed;
-      d["mag_disturbed_duration_s"] = s.mag_disturbed_duration;
-      d["mag_undisturbed_duration_s"] = s.mag_undisturbed_duration;
-      d["mag_reject_reasons"] = s.mag_reject_reasons;
-    } else if (auto* e2 = dynamic_cast<const fusion::Ekf2<double>*>(filter)) {
-      ekf_state(d, e2->internal_state(), e2->covariance());
-    } else if (auto* e1 = dynamic_cast<const fusion::Ekf1<double>*>(filter)) {
-      ekf_state(d, e1->internal_state(), e1->covariance());
-    } else if (auto* mh = dynamic_cast<const fusion::Mahony<double>*>(filter)) {
-      d["integral_feedback"] = array_from(Eigen::Vector3d(mh->integral_feedback()));
-    }
+    DictVisitor v(d);
+    front_->filter().visit_internal_states(v);
     return d;
   }
 
  private:
-  static void ekf_state(pyb::dict& d, const fusion::EkfInternalState<double>& s,
-                        const math::Mat4<double>& p) {
-    static const char* kModels[] = {"none", "reference", "residual", "inclination"};
-    d["omega_bar_norm"] = s.omega_bar_norm;
-    d["q_variance"] = s.q_variance;
-    d["ra_variance"] = s.ra_variance;
-    d["rm_variance"] = s.rm_variance;
-    d["acc_residual_norm"] = s.acc_residual_norm;
-    d["mag_residual_norm"] = s.mag_residual_norm;
-    d["inclination_rad"] = s.inclination;
-    d["inclination_change_rad"] = s.inclination_change;
-    d["initialising"] = s.initialising;
-    d["acc_used"] = s.acc_used;
-    d["mag_used"] = s.mag_used;
-    d["mag_model"] = kModels[static_cast<int>(s.mag_model)];
-    DoubleArray cov({4, 4});
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) cov.mutable_data()[r * 4 + c] = p(r, c);
-    d["covariance"] = cov;
-  }
-
   void make() { front_ = std::make_unique<eval::NodeFrontEnd<double>>(opt_); }
 
   inline static const Eigen::Vector3d kNoMag = Eigen::Vector3d::Constant(std::nan(""));
@@ -253,10 +230,11 @@ inputs must be calibrated; run_filter() also applies a calibration file.
       .def_property_readonly(
           "state", &Filter::state,
           "Internal state after the last update, as a dict: quaternion, flags, initialised, "
-          "and per filter: robust - bias, bias_sigma (rad/s), rest, heading_offset_rad, the "
-          "learned field (mag_ref_norm, mag_ref_dip_rad, mag_ref_valid), mag_disturbed...; "
-          "ekf1/ekf2 - the adaptive variances, residual norms, mag_model, covariance (4 x 4); "
-          "mahony - integral_feedback.")
+          "and the filter's own internal states (the same names in C++: "
+          "OrientationFilter::visit_internal_states): robust - bias, bias_sigma (rad/s), rest, "
+          "heading_offset_rad, the learned field (mag_ref_norm, mag_ref_dip_rad, "
+          "mag_ref_valid), mag_disturbed...; ekf1/ekf2 - the adaptive variances, residual "
+          "norms, mag_model, covariance (4 x 4); mahony - integral_feedback; madgwick - none.")
       .def("__repr__", [](const Filter& f) { return "<mimu.Filter '" + f.name() + "'>"; });
 }
 

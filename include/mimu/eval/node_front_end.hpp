@@ -35,8 +35,9 @@ struct NodeFrontEndOptions {
   /// default: the filter's own choice.
   std::optional<bool> repeated_mag_as_missing;
   nlohmann::json gyro_bias_params = nlohmann::json::object();
-  /// Time reversed (an offline backward pass): the gyro changes sign and
-  /// time runs backwards from `time_origin_ns`.
+  /// Time reversed (an offline backward pass, rows given last to first): the
+  /// gyro changes sign, time runs backwards from `time_origin_ns`, and each
+  /// step integrates the gyro row given just before (see update()).
   bool time_reversed = false;
   std::int64_t time_origin_ns = 0;
 };
@@ -57,12 +58,20 @@ class NodeFrontEnd {
       : NodeFrontEnd(opt, calibration, true) {}
 
   /// One raw sample (device time in ns, as recorded; a NaN magnetometer or
-  /// has_mag false: no magnetometer reading). Returns the calibrated sample.
+  /// has_mag false: no magnetometer reading). Returns the calibrated sample
+  /// (its gyro is the one integrated this step).
   FrontEndSample update(std::int64_t t_ns, const Eigen::Vector3d& gyr_raw,
                         const Eigen::Vector3d& acc_raw, const Eigen::Vector3d& mag_raw,
                         bool has_mag) {
+    // A gyro row is the rate over the interval that ends at its time stamp.
+    // Going back from t[i+1] to t[i] crosses the interval of row i+1, the row
+    // given just before: taking row i's own rate would put a backward pass
+    // one sample early (on BROAD, 0.35 deg of inclination).
+    const bool shift = opt_.time_reversed && have_prev_;
+    const Eigen::Vector3d gyr_step = shift ? prev_gyr_raw_ : gyr_raw;
+    prev_gyr_raw_ = gyr_raw;
     FrontEndSample out;
-    out.gyr = calibrate_ ? calibration_.gyr.apply(gyr_raw) : gyr_raw;
+    out.gyr = calibrate_ ? calibration_.gyr.apply(gyr_step) : gyr_step;
     out.acc = calibrate_ ? calibration_.acc.apply(acc_raw) : acc_raw;
     out.mag = calibrate_ ? calibration_.mag.apply(mag_raw) : mag_raw;
     has_mag = has_mag && !mag_raw.array().isNaN().all();
@@ -123,6 +132,7 @@ class NodeFrontEnd {
   bool skip_repeats_;
   fusion::ImuSample<T> sample_{};
   Eigen::Vector3d prev_mag_raw_ = Eigen::Vector3d::Constant(std::nan(""));
+  Eigen::Vector3d prev_gyr_raw_ = Eigen::Vector3d::Zero();
   std::int64_t prev_t_ns_ = 0;
   bool have_prev_ = false;
 };

@@ -73,30 +73,40 @@ math::Quat<T> start_triad_nwu(const math::Vec3<T>& acc, const math::Vec3<T>& mag
   return enu_to_nwu(q);
 }
 
+/// Everything of Madgwick's filter that changes while it runs.
+template <typename T>
+struct MadgwickState {
+  typename InputGate<T>::State gate;
+  Quat<T> q = math::identity_quat<T>();  // sensor -> NWU
+  bool started = false;
+  std::uint32_t flags = 0;
+};
+
 template <typename T>
 class Madgwick final : public OrientationFilter<T> {
  public:
   explicit Madgwick(MadgwickParams p = {}) : p_(p) {}
 
-  void reset() override {
-    q_ = math::identity_quat<T>();
-    started_ = false;
-    gate_.reset();
-  }
+  void reset() override { st_ = {}; }
+  const MadgwickState<T>& state() const { return st_; }
+  void set_state(const MadgwickState<T>& st) { st_ = st; }
+  /// Madgwick's filter has no internal state beyond its quaternion.
+  void visit_internal_states(StateVisitor<T>&) const override {}
   const char* name() const override { return "madgwick"; }
-  bool initialised() const override { return started_; }
-  Quat<T> quaternion() const override { return nwu_to_enu(q_); }
-  std::uint32_t flags() const override { return flags_; }
+  bool initialised() const override { return st_.started; }
+  Quat<T> quaternion() const override { return nwu_to_enu(st_.q); }
+  std::uint32_t flags() const override { return st_.flags; }
   const MadgwickParams& params() const { return p_; }
 
   void update(const ImuSample<T>& s) override {
-    const auto g = gate_.check(s);
-    flags_ = g.flags;
+    const auto g = gate_.check(s, st_.gate);
+    st_.flags = g.flags;
     if (!g.use_gyr) return;
-    if (!started_) {
-      started_ = true;
+    if (!st_.started) {
+      st_.started = true;
       if (p_.start_from_first_sample && g.use_acc && g.use_mag) {
-        q_ = p_.broad_start ? broad_start_quaternion(s.acc, s.mag) : start_triad_nwu(s.acc, s.mag);
+        st_.q =
+            p_.broad_start ? broad_start_quaternion(s.acc, s.mag) : start_triad_nwu(s.acc, s.mag);
       }
       return;  // the first sample only sets the state
     }
@@ -105,7 +115,7 @@ class Madgwick final : public OrientationFilter<T> {
 
  private:
   void step(const ImuSample<T>& s, T dt, bool use_acc, bool use_mag) {
-    T q0 = q_[0], q1 = q_[1], q2 = q_[2], q3 = q_[3];
+    T q0 = st_.q[0], q1 = st_.q[1], q2 = st_.q[2], q3 = st_.q[3];
     // Rate of change of the quaternion from the gyro: 0.5 q (x) [0, w].
     const T gx = s.gyr[0], gy = s.gyr[1], gz = s.gyr[2];
     T d0 = T(0.5) * (-q1 * gx - q2 * gy - q3 * gz);
@@ -126,7 +136,7 @@ class Madgwick final : public OrientationFilter<T> {
         const Vec3<T> m = s.mag / s.mag.norm();
         // Reference field in the earth frame: the measured field rotated into
         // it, its horizontal part put on north.
-        const Vec3<T> h = math::rotate(q_, m);
+        const Vec3<T> h = math::rotate(st_.q, m);
         T bx2 = std::sqrt(h[0] * h[0] + h[1] * h[1]);  // "2 b_x" in the original
         T bz2 = h[2];                                  // "2 b_z" in the original
         if (!p_.original_form) {
@@ -156,14 +166,12 @@ class Madgwick final : public OrientationFilter<T> {
     q1 += d1 * dt;
     q2 += d2 * dt;
     q3 += d3 * dt;
-    q_ = math::quat_normalized(Quat<T>(q0, q1, q2, q3));
+    st_.q = math::quat_normalized(Quat<T>(q0, q1, q2, q3));
   }
 
   MadgwickParams p_;
-  InputGate<T> gate_;
-  Quat<T> q_ = math::identity_quat<T>();
-  bool started_ = false;
-  std::uint32_t flags_ = 0;
+  InputGate<T> gate_;  // its limits; its state is st_.gate
+  MadgwickState<T> st_;
 };
 
 }  // namespace mimu::fusion

@@ -83,6 +83,20 @@ struct Ekf2Params {
 /// Which magnetometer model a step used.
 enum class MagModel : std::uint8_t { kNone, kReference, kResidual, kInclination };
 
+inline const char* mag_model_name(MagModel m) {
+  switch (m) {
+    case MagModel::kReference:
+      return "reference";
+    case MagModel::kResidual:
+      return "residual";
+    case MagModel::kInclination:
+      return "inclination";
+    case MagModel::kNone:
+      break;
+  }
+  return "none";
+}
+
 /// What one update did, for plots and diagnostics (x-io Fusion style).
 template <typename T>
 struct EkfInternalState {
@@ -109,20 +123,13 @@ class QuaternionEkfCore {
   using Mat4 = math::Mat4<T>;
   using H3x4 = Eigen::Matrix<T, 3, 4>;
 
-  void reset(T p0) {
-    q_ = math::identity_quat<T>();
-    p_ = Mat4::Identity() * p0;
-  }
-  void set_quaternion(const Quat<T>& q) { q_ = math::quat_normalized(q); }
-  const Quat<T>& q() const { return q_; }
-  const Mat4& p() const { return p_; }
-
-  /// Eq. 8-9; omega_bar = (omega_k + omega_{k-1}) / 2 is the caller's.
-  void predict(const Vec3<T>& omega_bar, T dt, T q_var) {
+  /// Eq. 8-9 from the estimate q with covariance p (the filter's state);
+  /// omega_bar = (omega_k + omega_{k-1}) / 2 is the caller's.
+  void predict(const Quat<T>& q, const Mat4& p, const Vec3<T>& omega_bar, T dt, T q_var) {
     q_delta_ = math::quat_from_rotation_vector<T>(omega_bar * dt);
     const Mat4 f = math::quat_right_matrix(q_delta_);  // d(q (x) q_delta)/dq
-    q_pred_ = math::quat_multiply(q_, q_delta_);
-    p_pred_ = f * p_ * f.transpose();
+    q_pred_ = math::quat_multiply(q, q_delta_);
+    p_pred_ = f * p * f.transpose();
     p_pred_.diagonal().array() += q_var;
     info_.setZero();
     rhs_.setZero();
@@ -148,25 +155,25 @@ class QuaternionEkfCore {
 
   /// Eq. 21-22 (information form) and renormalisation. With I_m the summed
   /// measurement information, P = (n P~^-1 + I_m)^-1 = (n I + P~ I_m)^-1 P~:
-  /// one 4x4 inverse per step instead of two.
-  void fuse() {
+  /// one 4x4 inverse per step instead of two. Writes the new estimate and
+  /// covariance into q and p.
+  void fuse(Quat<T>& q, Mat4& p) const {
     if (n_meas_ == 0) {
-      q_ = math::quat_normalized(q_pred_);
-      p_ = p_pred_;
+      q = math::quat_normalized(q_pred_);
+      p = p_pred_;
       return;
     }
     Mat4 a = p_pred_ * info_;
     a.diagonal().array() += T(n_meas_);
-    p_ = a.inverse() * p_pred_;
-    p_ = T(0.5) * (p_ + p_.transpose());
-    q_ = math::quat_normalized(Quat<T>(q_pred_ + p_ * rhs_));
+    p = a.inverse() * p_pred_;
+    p = T(0.5) * (p + p.transpose());
+    q = math::quat_normalized(Quat<T>(q_pred_ + p * rhs_));
   }
 
  private:
-  Quat<T> q_ = math::identity_quat<T>();
+  // Scratch of one step; the estimate and its covariance are the filter's.
   Quat<T> q_pred_ = math::identity_quat<T>();
   Quat<T> q_delta_ = math::identity_quat<T>();
-  Mat4 p_ = Mat4::Identity();
   Mat4 p_pred_ = Mat4::Identity();
   Mat4 info_ = Mat4::Zero();
   Quat<T> rhs_ = Quat<T>::Zero();
@@ -213,6 +220,22 @@ struct InitAverages {
 
 }  // namespace detail
 
+/// Everything of EKF#1 / EKF#2 that changes while it runs.
+template <typename T>
+struct EkfState {
+  typename InputGate<T>::State gate;
+  Quat<T> q = math::identity_quat<T>();                // sensor -> ENU
+  math::Mat4<T> p = math::Mat4<T>::Identity();         // covariance of q
+  detail::InitAverages<T> init;                        // the initialisation period's means
+  EkfInternalState<T> internal;                        // what the last update did
+  Vec3<T> prev_gyr = Vec3<T>::Zero();                  // omega_{k-1}
+  Vec3<T> prev_mag_earth = Vec3<T>(T(0), T(1), T(0));  // m_{k-1} in ENU (Eq. 18)
+  T prev_inclination = 0;                              // theta_{k-1} (Eq. 20)
+  bool have_prev_mag = false;
+  bool started = false;
+  std::uint32_t flags = 0;
+};
+
 /// Common driver of EKF#1 and EKF#2: input checks, start, the init period.
 /// Derived filters supply the covariances and the magnetometer model.
 template <typename T, typename Derived, typename Params>
@@ -221,69 +244,82 @@ class PaperEkfBase : public OrientationFilter<T> {
   explicit PaperEkfBase(Params p) : p_(p) { reset(); }
 
   void reset() override {
-    core_.reset(T(p_.p0));
-    gate_.reset();
-    started_ = false;
-    init_ = {};
-    state_ = {};
-    flags_ = 0;
-    have_prev_mag_ = false;
-    prev_inclination_ = T(0);
+    st_ = {};
+    st_.p = math::Mat4<T>::Identity() * T(p_.p0);
   }
-  bool initialised() const override { return started_; }
-  Quat<T> quaternion() const override { return core_.q(); }
-  std::uint32_t flags() const override { return flags_; }
+  bool initialised() const override { return st_.started; }
+  Quat<T> quaternion() const override { return st_.q; }
+  std::uint32_t flags() const override { return st_.flags; }
 
   const Params& params() const { return p_; }
-  const EkfInternalState<T>& internal_state() const { return state_; }
-  const math::Mat4<T>& covariance() const { return core_.p(); }
-  bool initialising() const { return init_.elapsed < T(p_.init_duration_s); }
+  /// The whole running state, to save a run and restore it with set_state().
+  const EkfState<T>& state() const { return st_; }
+  void set_state(const EkfState<T>& st) { st_ = st; }
+  const math::Mat4<T>& covariance() const { return st_.p; }
+
+  void visit_internal_states(StateVisitor<T>& v) const override {
+    const EkfInternalState<T>& s = st_.internal;
+    v.scalar("omega_bar_norm", s.omega_bar_norm);  // rad/s
+    v.scalar("q_variance", s.q_variance);
+    v.scalar("ra_variance", s.ra_variance);
+    v.scalar("rm_variance", s.rm_variance);
+    v.scalar("acc_residual_norm", s.acc_residual_norm);
+    v.scalar("mag_residual_norm", s.mag_residual_norm);
+    v.scalar("inclination_rad", s.inclination);
+    v.scalar("inclination_change_rad", s.inclination_change);
+    v.flag("initialising", s.initialising);
+    v.flag("acc_used", s.acc_used);
+    v.flag("mag_used", s.mag_used);
+    v.label("mag_model", mag_model_name(s.mag_model));
+    v.matrix("covariance", st_.p.data(), 4, 4);
+  }
+  bool initialising() const { return st_.init.elapsed < T(p_.init_duration_s); }
 
   void update(const ImuSample<T>& s) override {
-    const auto g = gate_.check(s);
-    flags_ = g.flags;
+    const auto g = gate_.check(s, st_.gate);
+    st_.flags = g.flags;
     if (!g.use_gyr) return;
-    if (!started_) {
+    if (!st_.started) {
       start(s, g);
       return;
     }
     const bool init_phase = initialising();
-    state_.initialising = init_phase;
-    if (init_phase) flags_ |= kFlagInitialising;
+    st_.internal.initialising = init_phase;
+    if (init_phase) st_.flags |= kFlagInitialising;
 
-    const Vec3<T> omega_bar = T(0.5) * (s.gyr + prev_gyr_);  // Eq. 8's mean rate
-    prev_gyr_ = s.gyr;
+    const Vec3<T> omega_bar = T(0.5) * (s.gyr + st_.prev_gyr);  // Eq. 8's mean rate
+    st_.prev_gyr = s.gyr;
     const T w_norm = omega_bar.norm();
-    state_.omega_bar_norm = w_norm;
-    state_.q_variance = derived().process_variance(w_norm);
-    core_.predict(omega_bar, g.dt, state_.q_variance);
+    st_.internal.omega_bar_norm = w_norm;
+    st_.internal.q_variance = derived().process_variance(w_norm);
+    core_.predict(st_.q, st_.p, omega_bar, g.dt, st_.internal.q_variance);
 
     // Accelerometer (Eq. 11-17): unit gravity against its prediction.
     Vec3<T> g_pred_dir;  // Eq. 11's g_p, unit length
-    state_.acc_used = false;
+    st_.internal.acc_used = false;
     if (g.use_acc) {
       const T a_norm = s.acc.norm();
       const Vec3<T> a_hat = s.acc / a_norm;
       typename detail::QuaternionEkfCore<T>::H3x4 h;
       g_pred_dir = core_.predict_direction(Vec3<T>(T(0), T(0), T(1)), h);
       const Vec3<T> y = a_hat - g_pred_dir;
-      state_.acc_residual_norm = y.norm();
-      state_.ra_variance =
-          derived().acc_variance(init_phase, a_norm, init_.g_avg(), state_.acc_residual_norm);
-      core_.add_measurement(y, h, state_.ra_variance);
-      state_.acc_used = true;
-      flags_ |= kFlagAccUsed;
+      st_.internal.acc_residual_norm = y.norm();
+      st_.internal.ra_variance = derived().acc_variance(init_phase, a_norm, st_.init.g_avg(),
+                                                        st_.internal.acc_residual_norm);
+      core_.add_measurement(y, h, st_.internal.ra_variance);
+      st_.internal.acc_used = true;
+      st_.flags |= kFlagAccUsed;
       if (init_phase) {
-        init_.g_sum += a_norm;
-        ++init_.g_count;
+        st_.init.g_sum += a_norm;
+        ++st_.init.g_count;
       }
     } else {
       g_pred_dir = math::rotate_inverse(core_.q_pred(), Vec3<T>(T(0), T(0), T(1)));
     }
 
     // Magnetometer.
-    state_.mag_used = false;
-    state_.mag_model = MagModel::kNone;
+    st_.internal.mag_used = false;
+    st_.internal.mag_model = MagModel::kNone;
     Vec3<T> m_hat = Vec3<T>::Zero();
     if (g.use_mag) {
       const T m_norm = s.mag.norm();
@@ -292,37 +328,39 @@ class PaperEkfBase : public OrientationFilter<T> {
       const T incl = Derived::kUsesInclination
                          ? std::acos(std::clamp(g_pred_dir.dot(m_hat), T(-1), T(1)))
                          : T(0);
-      state_.inclination = incl;
-      state_.inclination_change = have_prev_mag_ ? std::abs(incl - prev_inclination_) : T(0);
-      prev_inclination_ = incl;
+      st_.internal.inclination = incl;
+      st_.internal.inclination_change =
+          st_.have_prev_mag ? std::abs(incl - st_.prev_inclination) : T(0);
+      st_.prev_inclination = incl;
       typename detail::QuaternionEkfCore<T>::H3x4 h;
       Vec3<T> ref;
       if (init_phase) {
         // Reference from the averaged field (paper: m_n from m_avg).
-        if (g.use_acc) init_.add_mag(s.mag, m_hat, s.acc);
-        ref = init_.reference();
-        state_.mag_model = MagModel::kReference;
-        state_.rm_variance = derived().mag_init_variance(m_norm, init_.m_norm_avg());
+        if (g.use_acc) st_.init.add_mag(s.mag, m_hat, s.acc);
+        ref = st_.init.reference();
+        st_.internal.mag_model = MagModel::kReference;
+        st_.internal.rm_variance = derived().mag_init_variance(m_norm, st_.init.m_norm_avg());
       } else {
-        ref = derived().mag_reference(prev_mag_earth_, state_);
-        state_.rm_variance = T(0);
+        ref = derived().mag_reference(st_.prev_mag_earth, st_.internal);
+        st_.internal.rm_variance = T(0);
       }
       const Vec3<T> y = m_hat - core_.predict_direction(ref, h);
-      state_.mag_residual_norm = y.norm();
+      st_.internal.mag_residual_norm = y.norm();
       if (!init_phase)
-        state_.rm_variance = derived().mag_variance(w_norm, state_.mag_residual_norm, state_);
-      core_.add_measurement(y, h, state_.rm_variance);
-      state_.mag_used = true;
-      flags_ |= kFlagMagUsed;
+        st_.internal.rm_variance =
+            derived().mag_variance(w_norm, st_.internal.mag_residual_norm, st_.internal);
+      core_.add_measurement(y, h, st_.internal.rm_variance);
+      st_.internal.mag_used = true;
+      st_.flags |= kFlagMagUsed;
     }
 
-    core_.fuse();
+    core_.fuse(st_.q, st_.p);
     if (g.use_mag) {
       // m_{k-1} for the next step, in the earth frame by the new estimate.
-      prev_mag_earth_ = math::rotate(core_.q(), m_hat);
-      have_prev_mag_ = true;
+      st_.prev_mag_earth = math::rotate(st_.q, m_hat);
+      st_.have_prev_mag = true;
     }
-    init_.elapsed += g.dt;
+    st_.init.elapsed += g.dt;
   }
 
  protected:
@@ -331,8 +369,8 @@ class PaperEkfBase : public OrientationFilter<T> {
 
  private:
   void start(const ImuSample<T>& s, const typename InputGate<T>::Result& g) {
-    started_ = true;
-    prev_gyr_ = s.gyr;
+    st_.started = true;
+    st_.prev_gyr = s.gyr;
     Quat<T> q = math::identity_quat<T>();
     if (p_.start_from_first_sample) {
       if (g.use_acc && g.use_mag)
@@ -340,33 +378,26 @@ class PaperEkfBase : public OrientationFilter<T> {
       else if (g.use_acc)
         orientation_from_acc(s.acc, q);
     }
-    core_.set_quaternion(q);
-    state_.initialising = true;
-    flags_ |= kFlagInitialising;
+    st_.q = math::quat_normalized(q);
+    st_.internal.initialising = true;
+    st_.flags |= kFlagInitialising;
     if (g.use_acc) {
-      init_.g_sum += s.acc.norm();
-      ++init_.g_count;
+      st_.init.g_sum += s.acc.norm();
+      ++st_.init.g_count;
     }
     if (g.use_mag) {
       const Vec3<T> m_hat = s.mag.normalized();
-      if (g.use_acc) init_.add_mag(s.mag, m_hat, s.acc);
-      prev_mag_earth_ = math::rotate(q, m_hat);
-      have_prev_mag_ = true;
-      prev_inclination_ = std::acos(
+      if (g.use_acc) st_.init.add_mag(s.mag, m_hat, s.acc);
+      st_.prev_mag_earth = math::rotate(q, m_hat);
+      st_.have_prev_mag = true;
+      st_.prev_inclination = std::acos(
           std::clamp(math::rotate_inverse(q, Vec3<T>(T(0), T(0), T(1))).dot(m_hat), T(-1), T(1)));
     }
   }
 
-  detail::QuaternionEkfCore<T> core_;
-  InputGate<T> gate_;
-  detail::InitAverages<T> init_;
-  EkfInternalState<T> state_;
-  Vec3<T> prev_gyr_ = Vec3<T>::Zero();
-  Vec3<T> prev_mag_earth_ = Vec3<T>(T(0), T(1), T(0));
-  T prev_inclination_ = 0;
-  bool have_prev_mag_ = false;
-  bool started_ = false;
-  std::uint32_t flags_ = 0;
+  detail::QuaternionEkfCore<T> core_;  // one step's scratch
+  InputGate<T> gate_;                  // its limits; its state is st_.gate
+  EkfState<T> st_;
 };
 
 /// EKF#1: constant Q, R^a, R^m; after initialisation the magnetic reference

@@ -50,7 +50,8 @@
 //     (mag_confidence_*), the reference following accepted samples with its
 //     own time constant, and per-sample reason flags.
 //   - A start that waits (up to 0.5 s) for an accelerometer sample near 1 g,
-//     and a seed_from() for offline backward passes.
+//     and seed() from another run's learned state for offline backward
+//     passes.
 //   - Defaults: heading time constant 10 s (VQF: 9 s) while the field's norm
 //     matches the reference, growing as (1 + (dn / 3 %)^2); see README
 //     "Accuracy" for the cross-validated figures.
@@ -129,8 +130,20 @@ struct RobustParams {
   bool start_from_first_sample = true;  // false: identity start, as the paper
 };
 
-/// What the filter knows beyond the quaternion (x-io Fusion-style internal
-/// states), for plots and for the hub's status display.
+namespace detail {
+/// The changing part of a second-order low-pass: its output and the
+/// output's rate.
+template <typename T>
+struct ButterworthState {
+  math::Vec3<T> y = math::Vec3<T>::Zero();
+  math::Vec3<T> v = math::Vec3<T>::Zero();
+};
+}  // namespace detail
+
+/// Everything of the robust filter that changes while it runs (VQF keeps its
+/// Params, State and Coefficients apart the same way): state() and
+/// set_state() save and restore a run exactly, and the first block is what
+/// visit_internal_states() reports (x-io Fusion-style internal states).
 template <typename T>
 struct RobustState {
   math::Vec3<T> bias = math::Vec3<T>::Zero();        // rad/s, sensor frame
@@ -149,6 +162,28 @@ struct RobustState {
   T mag_disturbed_duration = 0;          // s
   T mag_undisturbed_duration = 0;        // s
   std::uint32_t mag_reject_reasons = 0;  // kFlagMagDisturbed* bits of the last mag sample
+
+  // The rest of the running state.
+  typename InputGate<T>::State gate;
+  bool started = false;
+  std::uint32_t flags = 0;
+  Quat<T> q_gyro = math::identity_quat<T>();  // sensor -> G
+  Quat<T> q_inc = math::identity_quat<T>();   // G -> I
+  Quat<T> q_head = math::identity_quat<T>();  // I -> ENU, from heading_offset
+  Quat<T> q_out = math::identity_quat<T>();   // sensor -> ENU
+  T head_cos = 1, head_sin = 0;               // of heading_offset
+  math::Vec3<T> acc_lp1 = math::Vec3<T>::Zero(), acc_lp2 = math::Vec3<T>::Zero();
+  detail::ButterworthState<T> acc_bw;
+  math::Vec3<T> gyr_rest_lp = math::Vec3<T>::Zero(), acc_rest_lp = math::Vec3<T>::Zero();
+  math::Vec3<T> corr_lp = math::Vec3<T>::Zero();
+  math::Mat3<T> r_lp = math::Mat3<T>::Identity(), bias_p = math::Mat3<T>::Identity();
+  math::Mat3<T> r_ig = math::Mat3<T>::Identity();
+  bool heading_set = false;
+  T fast_left = 0, since_mag = 0, since_start = 0, start_wait = 0;
+  T cand_norm = 0, cand_dip = 0;
+  bool cand_valid = false;
+  T bias_elapsed = 0;
+  bool seeded_reference = false;
 };
 
 namespace detail {
@@ -173,7 +208,8 @@ class LowPassCoefficient {
   T a_ = T(1);
 };
 
-/// Second-order Butterworth low-pass (damping 1/sqrt(2)) of a 3-vector,
+/// Coefficients of a second-order Butterworth low-pass (damping 1/sqrt(2))
+/// of a 3-vector,
 /// parameterised by its mean delay tau (the DC group delay 2 zeta / omega):
 /// omega = sqrt(2) / tau. For the same delay as a cascade of two first-order
 /// stages it passes half the power of slow oscillations above 1/tau (its
@@ -187,17 +223,13 @@ class ButterworthLowPass {
  public:
   using Vec3 = math::Vec3<T>;
   explicit ButterworthLowPass(double tau = 0) : tau_(tau) {}
-  void reset(const Vec3& y0) {
-    y_ = y0;
-    v_.setZero();
-  }
-  const Vec3& value() const { return y_; }
-  void update(const Vec3& u, T dt) {
+  /// One step of the filter whose state is st (kept by the caller).
+  void update(ButterworthState<T>& st, const Vec3& u, T dt) {
     if (dt != dt_) coefficients(dt);
-    const Vec3 e = u - y_;
-    const Vec3 dy = c_y_e_ * e + c_y_v_ * v_;
-    v_ += c_v_e_ * e - c_v_v_ * v_;
-    y_ += dy;
+    const Vec3 e = u - st.y;
+    const Vec3 dy = c_y_e_ * e + c_y_v_ * st.v;
+    st.v += c_v_e_ * e - c_v_v_ * st.v;
+    st.y += dy;
   }
 
  private:
@@ -223,7 +255,6 @@ class ButterworthLowPass {
   double tau_;
   T dt_ = T(-1);
   T c_y_e_ = 1, c_y_v_ = 0, c_v_e_ = 0, c_v_v_ = 1;
-  Vec3 y_ = Vec3::Zero(), v_ = Vec3::Zero();
 };
 }  // namespace detail
 
@@ -251,92 +282,110 @@ class RobustFilter final : public OrientationFilter<T> {
   }
 
   const char* name() const override { return "robust"; }
-  bool initialised() const override { return started_; }
-  std::uint32_t flags() const override { return flags_; }
+  bool initialised() const override { return s_.started; }
+  std::uint32_t flags() const override { return s_.flags; }
   const RobustParams& params() const { return p_; }
+
+  /// The whole running state, to save a run and restore it with set_state().
   const RobustState<T>& state() const { return s_; }
+  void set_state(const RobustState<T>& st) { s_ = st; }
 
   void reset() override {
-    gate_.reset();
-    started_ = false;
-    q_gyro_ = q_inc_ = math::identity_quat<T>();
-    acc_lp1_ = acc_lp2_ = Vec3::Zero();
-    gyr_rest_lp_ = acc_rest_lp_ = Vec3::Zero();
-    corr_lp_ = Vec3::Zero();
-    r_lp_ = Mat3::Identity();
-    bias_p_ = Mat3::Identity() * c_.sigma0_sq;
-    heading_set_ = false;
-    fast_left_ = 0;
-    since_mag_ = 0;
-    since_start_ = 0;
-    start_wait_ = 0;
-    bias_elapsed_ = 0;
-    seeded_reference_ = false;
-    cand_norm_ = cand_dip_ = 0;
-    cand_valid_ = false;
     s_ = RobustState<T>{};
+    s_.bias_p = Mat3::Identity() * c_.sigma0_sq;
     s_.bias_sigma.setConstant(std::sqrt(c_.sigma0_sq));
     set_heading(T(0));
-    q_out_ = math::identity_quat<T>();
   }
 
-  /// Start (or continue) with what another run of the filter learned: its
-  /// gyro bias and uncertainty and its magnetic reference. For the backward
+  void visit_internal_states(StateVisitor<T>& v) const override {
+    v.vector("bias", s_.bias);              // rad/s
+    v.vector("bias_sigma", s_.bias_sigma);  // rad/s
+    v.flag("rest", s_.rest);
+    v.scalar("rest_duration_s", s_.rest_duration);
+    v.scalar("heading_offset_rad", s_.heading_offset);
+    v.scalar("inclination_correction_rad", s_.inclination_correction);
+    v.scalar("heading_innovation_rad", s_.heading_innovation);
+    v.scalar("mag_norm", s_.mag_norm);
+    v.scalar("mag_dip_rad", s_.mag_dip);
+    v.scalar("mag_ref_norm", s_.mag_ref_norm);
+    v.scalar("mag_ref_dip_rad", s_.mag_ref_dip);
+    v.flag("mag_ref_valid", s_.mag_ref_valid);
+    v.flag("mag_disturbed", s_.mag_disturbed);
+    v.scalar("mag_disturbed_duration_s", s_.mag_disturbed_duration);
+    v.scalar("mag_undisturbed_duration_s", s_.mag_undisturbed_duration);
+    v.scalar("mag_reject_reasons", T(s_.mag_reject_reasons));
+  }
+
+  /// The gyro bias with its covariance and the magnetic reference.
+  LearnedState<T> learned_state() const override {
+    LearnedState<T> l;
+    l.has_bias = true;
+    l.bias = s_.bias;
+    l.bias_covariance = s_.bias_p;
+    l.has_mag_reference = s_.mag_ref_valid;
+    l.mag_ref_norm = s_.mag_ref_norm;
+    l.mag_ref_dip = s_.mag_ref_dip;
+    return l;
+  }
+
+  /// Starts with another run's bias and magnetic reference. For the backward
   /// pass of an offline run, seeded from the forward pass's end (time runs
   /// backwards there, so the bias changes sign: time_reversed = true).
-  void seed_from(const RobustFilter& other, bool time_reversed) {
-    s_.bias = time_reversed ? Vec3(-other.s_.bias) : other.s_.bias;
-    bias_p_ = other.bias_p_;
-    s_.bias_sigma = other.s_.bias_sigma;
-    if (other.s_.mag_ref_valid) {
-      s_.mag_ref_norm = other.s_.mag_ref_norm;
-      s_.mag_ref_dip = other.s_.mag_ref_dip;
+  void seed(const LearnedState<T>& l, bool time_reversed) override {
+    if (l.has_bias) {
+      s_.bias = time_reversed ? Vec3(-l.bias) : l.bias;
+      s_.bias_p = l.bias_covariance;
+      s_.bias_sigma = s_.bias_p.diagonal().cwiseSqrt();
+    }
+    if (l.has_mag_reference) {
+      s_.mag_ref_norm = l.mag_ref_norm;
+      s_.mag_ref_dip = l.mag_ref_dip;
       s_.mag_ref_valid = true;
-      seeded_reference_ = true;
+      s_.seeded_reference = true;
     }
   }
 
   /// Forget the heading: the next accepted magnetometer sample sets it fully.
   void reset_heading() {
-    heading_set_ = false;
+    s_.heading_set = false;
     s_.mag_disturbed_duration = 0;
   }
 
-  Quat<T> quaternion() const override { return q_out_; }
+  Quat<T> quaternion() const override { return s_.q_out; }
 
   void update(const ImuSample<T>& in) override {
-    const auto g = gate_.check(in);
-    flags_ = g.flags;
+    const auto g = gate_.check(in, s_.gate);
+    s_.flags = g.flags;
     if (!g.use_gyr) return;
     const bool mag_ok = g.use_mag && p_.use_magnetometer;
-    if (!started_) {
+    if (!s_.started) {
       start(in, g.use_acc, mag_ok, g.dt);
       return;
     }
     const T dt = g.dt;
-    since_mag_ += dt;
-    since_start_ += dt;
+    s_.since_mag += dt;
+    s_.since_start += dt;
 
     // Gyro frame: strapdown integration of the bias-corrected rate (Eq. 8).
-    q_gyro_ = math::quat_normalized(math::quat_multiply(
-        q_gyro_, math::quat_from_rotation_vector<T>(Vec3((in.gyr - s_.bias) * dt))));
+    s_.q_gyro = math::quat_normalized(math::quat_multiply(
+        s_.q_gyro, math::quat_from_rotation_vector<T>(Vec3((in.gyr - s_.bias) * dt))));
 
     Vec3 correction = Vec3::Zero();  // earth-frame correction this step, rad
     if (g.use_acc) {
       detect_rest(in, dt);
       correction += correct_inclination(in.acc, dt);
     }
-    const Quat<T> q_ig = math::quat_multiply(q_inc_, q_gyro_);  // sensor -> I
-    r_ig_ = math::rotation_matrix(q_ig);
+    const Quat<T> q_ig = math::quat_multiply(s_.q_inc, s_.q_gyro);  // sensor -> I
+    s_.r_ig = math::rotation_matrix(q_ig);
     bool heading_corrected = false;
     if (mag_ok) {
       const T before = s_.heading_offset;
       heading_corrected = correct_heading(in.mag);
       if (heading_corrected) correction[2] = wrap(s_.heading_offset - before);
     }
-    q_out_ = compose(q_ig);
+    s_.q_out = compose(q_ig);
     if (p_.bias_at_rest || p_.bias_in_motion) update_bias(dt, correction, heading_corrected);
-    if (s_.rest) flags_ |= kFlagRest;
+    if (s_.rest) s_.flags |= kFlagRest;
   }
 
  private:
@@ -354,59 +403,59 @@ class RobustFilter final : public OrientationFilter<T> {
   void set_heading(T delta) {
     s_.heading_offset = delta;
     const T c = std::cos(delta / T(2)), sn = std::sin(delta / T(2));
-    q_head_ = Quat<T>(c, T(0), T(0), sn);
-    head_cos_ = c * c - sn * sn;
-    head_sin_ = T(2) * c * sn;
+    s_.q_head = Quat<T>(c, T(0), T(0), sn);
+    s_.head_cos = c * c - sn * sn;
+    s_.head_sin = T(2) * c * sn;
   }
   /// Sensor -> ENU from sensor -> I (q_inclination (x) q_gyro).
   Quat<T> compose(const Quat<T>& q_ig) const {
-    return math::quat_normalized(math::quat_multiply(q_head_, q_ig));
+    return math::quat_normalized(math::quat_multiply(s_.q_head, q_ig));
   }
 
   void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
     if (!acc_ok) return;  // wait for a sample that gives the inclination
     // A first sample taken during a tap or a jolt would start the filter
     // tens of degrees off: wait (up to half a second) for one near 1 g.
-    start_wait_ += dt;
+    s_.start_wait += dt;
     if (std::abs(in.acc.norm() - T(math::kStandardGravity)) > T(0.1 * math::kStandardGravity) &&
-        start_wait_ < T(0.5))
+        s_.start_wait < T(0.5))
       return;
     Quat<T> q = math::identity_quat<T>();
     if (p_.start_from_first_sample) {
       if (!(mag_ok && orientation_from_acc_mag(in.acc, in.mag, q))) orientation_from_acc(in.acc, q);
     }
-    q_gyro_ = q;
-    q_inc_ = math::identity_quat<T>();
+    s_.q_gyro = q;
+    s_.q_inc = math::identity_quat<T>();
     set_heading(T(0));
-    const Vec3 a_g = math::rotate(q_gyro_, in.acc);
-    acc_lp1_ = acc_lp2_ = a_g;
-    acc_bw_.reset(a_g);
-    gyr_rest_lp_ = in.gyr;
-    acc_rest_lp_ = in.acc;
-    heading_set_ = p_.start_from_first_sample && mag_ok;
-    r_ig_ = math::rotation_matrix(q_gyro_);
+    const Vec3 a_g = math::rotate(s_.q_gyro, in.acc);
+    s_.acc_lp1 = s_.acc_lp2 = a_g;
+    s_.acc_bw = {a_g, Vec3::Zero()};
+    s_.gyr_rest_lp = in.gyr;
+    s_.acc_rest_lp = in.acc;
+    s_.heading_set = p_.start_from_first_sample && mag_ok;
+    s_.r_ig = math::rotation_matrix(s_.q_gyro);
     if (mag_ok) {
       Vec3 m_i;
       measure_field(in.mag, m_i);
-      if (!seeded_reference_) learn_reference();
-      since_mag_ = 0;
+      if (!s_.seeded_reference) learn_reference();
+      s_.since_mag = 0;
     }
-    q_out_ = compose(q_gyro_);  // q_inclination is the identity at the start
-    started_ = true;
+    s_.q_out = compose(s_.q_gyro);  // q_inclination is the identity at the start
+    s_.started = true;
   }
 
   /// Rest: gyro and accelerometer both stay close to their low-pass for
   /// rest_min_duration_s.
   void detect_rest(const ImuSample<T>& in, T dt) {
     const T a = a_rest_(dt);
-    gyr_rest_lp_ += a * (in.gyr - gyr_rest_lp_);
-    acc_rest_lp_ += a * (in.acc - acc_rest_lp_);
+    s_.gyr_rest_lp += a * (in.gyr - s_.gyr_rest_lp);
+    s_.acc_rest_lp += a * (in.acc - s_.acc_rest_lp);
     const T tg2 = c_.rest_gyr_sq, ta2 = c_.rest_acc_sq;
     // Deviation from the low-pass alone would take a slow, smooth turn for
     // rest: the mean rate (bias removed) must be small as well.
-    const bool still = (in.gyr - gyr_rest_lp_).squaredNorm() < tg2 &&
-                       (gyr_rest_lp_ - s_.bias).squaredNorm() < tg2 &&
-                       (in.acc - acc_rest_lp_).squaredNorm() < ta2;
+    const bool still = (in.gyr - s_.gyr_rest_lp).squaredNorm() < tg2 &&
+                       (s_.gyr_rest_lp - s_.bias).squaredNorm() < tg2 &&
+                       (in.acc - s_.acc_rest_lp).squaredNorm() < ta2;
     s_.rest_duration = still ? s_.rest_duration + dt : T(0);
     s_.rest = s_.rest_duration >= c_.rest_min;
   }
@@ -418,18 +467,18 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.inclination_correction = 0;
     if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(math::kStandardGravity)) > c_.acc_reject)
       return Vec3::Zero();
-    const Vec3 a_g = math::rotate(q_gyro_, acc);
+    const Vec3 a_g = math::rotate(s_.q_gyro, acc);
     if (p_.acc_butterworth) {
-      acc_bw_.update(a_g, dt);
-      acc_lp2_ = acc_bw_.value();
+      acc_bw_.update(s_.acc_bw, a_g, dt);
+      s_.acc_lp2 = s_.acc_bw.y;
     } else {
       const T a = a_acc_(dt);
-      acc_lp1_ += a * (a_g - acc_lp1_);
-      acc_lp2_ += a * (acc_lp1_ - acc_lp2_);
+      s_.acc_lp1 += a * (a_g - s_.acc_lp1);
+      s_.acc_lp2 += a * (s_.acc_lp1 - s_.acc_lp2);
     }
-    const T n = acc_lp2_.norm();
+    const T n = s_.acc_lp2.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
-    const Vec3 v = acc_lp2_ / n;  // in G
+    const Vec3 v = s_.acc_lp2 / n;  // in G
     // q_inclination is the shortest rotation taking v onto up, about
     // (v x up) = (v_y, -v_x, 0): q = normalise([1 + v_z, v_y, -v_x, 0]), no
     // trigonometry needed. It is recomputed from v every step rather than
@@ -438,22 +487,22 @@ class RobustFilter final : public OrientationFilter<T> {
     // geometric phase of the path), a heading drift under strong shaking.
     if (v[2] <= T(-0.999)) return Vec3::Zero();  // upside-down lp: leave it to the next steps
     const Quat<T> q_new = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
-    Quat<T> qc = math::quat_multiply(q_new, math::quat_conjugate(q_inc_));
+    Quat<T> qc = math::quat_multiply(q_new, math::quat_conjugate(s_.q_inc));
     if (qc[0] < T(0)) qc = -qc;
-    q_inc_ = q_new;
+    s_.q_inc = q_new;
     // Rotation vector of this step's (small) change: 2 asin(|qc_v|) ~
     // 2 |qc_v| to third order, far inside the noise for one step.
     const Vec3 rv_i = T(2) * qc.template tail<3>();
     s_.inclination_correction = rv_i.norm();
     // Express in ENU (the heading factor turns I about the vertical).
-    return Vec3(head_cos_ * rv_i[0] - head_sin_ * rv_i[1],
-                head_sin_ * rv_i[0] + head_cos_ * rv_i[1], T(0));
+    return Vec3(s_.head_cos * rv_i[0] - s_.head_sin * rv_i[1],
+                s_.head_sin * rv_i[0] + s_.head_cos * rv_i[1], T(0));
   }
 
   /// The field in I (the earth frame up to heading), its norm and dip.
   /// Returns the horizontal magnitude.
   T measure_field(const Vec3& mag, Vec3& m_i) {
-    m_i = r_ig_ * mag;
+    m_i = s_.r_ig * mag;
     const T h = std::sqrt(m_i[0] * m_i[0] + m_i[1] * m_i[1]);
     s_.mag_norm = m_i.norm();
     s_.mag_dip = std::atan2(m_i[2], h);
@@ -481,8 +530,8 @@ class RobustFilter final : public OrientationFilter<T> {
   /// Heading correction about the vertical, with disturbance checks. Returns
   /// whether the heading offset was corrected.
   bool correct_heading(const Vec3& mag) {
-    const T dt_mag = since_mag_;
-    since_mag_ = 0;
+    const T dt_mag = s_.since_mag;
+    s_.since_mag = 0;
     Vec3 m_i;
     const T h = measure_field(mag, m_i);
     if (!(h > T(1e-6) * s_.mag_norm)) return false;  // field vertical: no azimuth
@@ -491,14 +540,14 @@ class RobustFilter final : public OrientationFilter<T> {
 
     s_.heading_innovation = wrap(azimuth - s_.heading_offset);
     std::uint32_t reasons = 0;
-    const bool learning = !seeded_reference_ && since_start_ < c_.learn_s;
+    const bool learning = !s_.seeded_reference && s_.since_start < c_.learn_s;
     if (learning) {
       // The dip is only as good as the inclination, which is still settling
       // right after the start: learn the reference quickly, reject nothing.
       follow_field(a_learn_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip);
     } else if (p_.mag_rejection) {
       reasons = field_deviation(s_.mag_ref_norm, s_.mag_ref_dip);
-      if (heading_set_ && c_.innov_th > T(0) && std::abs(s_.heading_innovation) > c_.innov_th)
+      if (s_.heading_set && c_.innov_th > T(0) && std::abs(s_.heading_innovation) > c_.innov_th)
         reasons |= kFlagMagDisturbedInnovation;
     }
     s_.mag_reject_reasons = reasons;
@@ -508,29 +557,29 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.mag_disturbed_duration += dt_mag;
       s_.mag_undisturbed_duration = 0;
       track_candidate(dt_mag);
-      if (s_.mag_disturbed_duration >= c_.max_rejection && cand_valid_ &&
-          field_deviation(cand_norm_, cand_dip_) == 0) {
+      if (s_.mag_disturbed_duration >= c_.max_rejection && s_.cand_valid &&
+          field_deviation(s_.cand_norm, s_.cand_dip) == 0) {
         // The field has changed for good (a new room, a magnet that stays):
         // take it as the reference and converge quickly.
-        s_.mag_ref_norm = cand_norm_;
-        s_.mag_ref_dip = cand_dip_;
+        s_.mag_ref_norm = s_.cand_norm;
+        s_.mag_ref_dip = s_.cand_dip;
         s_.mag_disturbed = false;
         s_.mag_disturbed_duration = 0;
-        fast_left_ = c_.fast_duration;
+        s_.fast_left = c_.fast_duration;
       } else {
-        flags_ |= kFlagMagRejected | reasons;
+        s_.flags |= kFlagMagRejected | reasons;
         return false;
       }
     } else {
-      cand_valid_ = false;
+      s_.cand_valid = false;
       if (s_.mag_disturbed) {
         s_.mag_undisturbed_duration += dt_mag;
         if (s_.mag_undisturbed_duration < c_.min_undisturbed) {
-          flags_ |= kFlagMagRejected;
+          s_.flags |= kFlagMagRejected;
           return false;
         }
         s_.mag_disturbed = false;
-        if (s_.mag_disturbed_duration > c_.fast_duration) fast_left_ = c_.fast_duration;
+        if (s_.mag_disturbed_duration > c_.fast_duration) s_.fast_left = c_.fast_duration;
         s_.mag_disturbed_duration = 0;
       }
       // The reference follows the accepted field slowly (indoor fields vary
@@ -538,15 +587,15 @@ class RobustFilter final : public OrientationFilter<T> {
       follow_field(a_ref_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip);
     }
 
-    if (!heading_set_) {
+    if (!s_.heading_set) {
       set_heading(azimuth);
-      heading_set_ = true;
+      s_.heading_set = true;
     } else {
-      const T k = fast_left_ > 0 ? a_heading_fast_(dt_mag) : heading_gain(dt_mag);
-      fast_left_ -= dt_mag;
+      const T k = s_.fast_left > 0 ? a_heading_fast_(dt_mag) : heading_gain(dt_mag);
+      s_.fast_left -= dt_mag;
       set_heading(wrap(s_.heading_offset + k * s_.heading_innovation));
     }
-    flags_ |= kFlagMagUsed;
+    s_.flags |= kFlagMagUsed;
     return true;
   }
 
@@ -574,13 +623,13 @@ class RobustFilter final : public OrientationFilter<T> {
   }
 
   void track_candidate(T dt_mag) {
-    if (!cand_valid_) {
-      cand_norm_ = s_.mag_norm;
-      cand_dip_ = s_.mag_dip;
-      cand_valid_ = true;
+    if (!s_.cand_valid) {
+      s_.cand_norm = s_.mag_norm;
+      s_.cand_dip = s_.mag_dip;
+      s_.cand_valid = true;
       return;
     }
-    follow_field(a_candidate_(dt_mag), cand_norm_, cand_dip_);
+    follow_field(a_candidate_(dt_mag), s_.cand_norm, s_.cand_dip);
   }
 
   /// Kalman update of the gyro bias. correction: this step's earth-frame
@@ -589,55 +638,55 @@ class RobustFilter final : public OrientationFilter<T> {
     const T bmax = c_.bias_max;
     // Sensor -> ENU: the heading turn applied to the rows of sensor -> I.
     Mat3 r_now;
-    r_now.row(0) = head_cos_ * r_ig_.row(0) - head_sin_ * r_ig_.row(1);
-    r_now.row(1) = head_sin_ * r_ig_.row(0) + head_cos_ * r_ig_.row(1);
-    r_now.row(2) = r_ig_.row(2);
+    r_now.row(0) = s_.head_cos * s_.r_ig.row(0) - s_.head_sin * s_.r_ig.row(1);
+    r_now.row(1) = s_.head_sin * s_.r_ig.row(0) + s_.head_cos * s_.r_ig.row(1);
+    r_now.row(2) = s_.r_ig.row(2);
     // Low-pass the correction rate and the rotation with the same filter, so
     // that the two stay consistent (the corrections lag the drift).
     const Vec3 rate = correction / dt;
     const T a = a_bias_(dt);
-    corr_lp_[0] += a * (rate[0] - corr_lp_[0]);
-    corr_lp_[1] += a * (rate[1] - corr_lp_[1]);
-    if (heading_corrected) corr_lp_[2] += a * (rate[2] - corr_lp_[2]);
-    r_lp_ += a * (r_now - r_lp_);
-    if (s_.rest) corr_lp_.setZero();  // at rest the corrections say nothing new
+    s_.corr_lp[0] += a * (rate[0] - s_.corr_lp[0]);
+    s_.corr_lp[1] += a * (rate[1] - s_.corr_lp[1]);
+    if (heading_corrected) s_.corr_lp[2] += a * (rate[2] - s_.corr_lp[2]);
+    s_.r_lp += a * (r_now - s_.r_lp);
+    if (s_.rest) s_.corr_lp.setZero();  // at rest the corrections say nothing new
 
     // The Kalman step runs at most every kBiasStep seconds whatever the sample
     // rate (the bias changes over minutes): one cost per second at 100 Hz and
     // at 1 kHz. Its noise terms scale with the time it covers.
-    bias_elapsed_ += dt;
-    if (bias_elapsed_ < T(kBiasStep)) return;
-    const T dtk = bias_elapsed_;
-    bias_elapsed_ = 0;
+    s_.bias_elapsed += dt;
+    if (s_.bias_elapsed < T(kBiasStep)) return;
+    const T dtk = s_.bias_elapsed;
+    s_.bias_elapsed = 0;
 
     // Predict: the true bias wanders (random walk).
-    bias_p_.diagonal().array() += c_.drift_sq * dtk;
-    bias_p_.diagonal() = bias_p_.diagonal().cwiseMin(c_.sigma0_sq);
+    s_.bias_p.diagonal().array() += c_.drift_sq * dtk;
+    s_.bias_p.diagonal() = s_.bias_p.diagonal().cwiseMin(c_.sigma0_sq);
 
     if (s_.rest && p_.bias_at_rest) {
       // z = low-passed gyro = b + noise; H = I. R = density^2 / dt keeps the
       // information per second independent of the rate.
-      const Mat3 s = bias_p_ + Mat3::Identity() * (c_.rest_noise_sq / dtk);
-      const Mat3 k = bias_p_ * s.inverse();
-      s_.bias += k * (gyr_rest_lp_ - s_.bias);
-      bias_p_ = (Mat3::Identity() - k) * bias_p_;
+      const Mat3 s = s_.bias_p + Mat3::Identity() * (c_.rest_noise_sq / dtk);
+      const Mat3 k = s_.bias_p * s.inverse();
+      s_.bias += k * (s_.gyr_rest_lp - s_.bias);
+      s_.bias_p = (Mat3::Identity() - k) * s_.bias_p;
     } else if (!s_.rest && p_.bias_in_motion &&
-               corr_lp_.template head<2>().squaredNorm() < T(4) * bmax * bmax) {
+               s_.corr_lp.template head<2>().squaredNorm() < T(4) * bmax * bmax) {
       // (A correction far faster than any plausible bias is the filter
       // converging from a wrong start, not gyro bias.)
       // A residual bias e drifts the gyro frame at r e in ENU; the
       // corrections cancel it: -corr_lp = r_lp e. Heading rows count only
       // while the magnetometer is in use.
       Vec3 rdiag = Vec3::Constant(c_.motion_noise_sq / dtk);
-      if (!p_.bias_motion_heading || !p_.use_magnetometer || s_.mag_disturbed || !heading_set_)
+      if (!p_.bias_motion_heading || !p_.use_magnetometer || s_.mag_disturbed || !s_.heading_set)
         rdiag[2] = T(1e12);
-      const Mat3 s = r_lp_ * bias_p_ * r_lp_.transpose() + Mat3(rdiag.asDiagonal());
-      const Mat3 k = bias_p_ * r_lp_.transpose() * s.inverse();
-      s_.bias += k * (-corr_lp_);
-      bias_p_ = (Mat3::Identity() - k * r_lp_) * bias_p_;
+      const Mat3 s = s_.r_lp * s_.bias_p * s_.r_lp.transpose() + Mat3(rdiag.asDiagonal());
+      const Mat3 k = s_.bias_p * s_.r_lp.transpose() * s.inverse();
+      s_.bias += k * (-s_.corr_lp);
+      s_.bias_p = (Mat3::Identity() - k * s_.r_lp) * s_.bias_p;
     }
     s_.bias = s_.bias.cwiseMax(-bmax).cwiseMin(bmax);
-    s_.bias_sigma = bias_p_.diagonal().cwiseSqrt();
+    s_.bias_sigma = s_.bias_p.diagonal().cwiseSqrt();
   }
 
   /// The parameters the update needs, in T and in SI units (radians), so
@@ -673,22 +722,9 @@ class RobustFilter final : public OrientationFilter<T> {
 
   RobustParams p_;
   Constants c_;
-  InputGate<T> gate_;
+  InputGate<T> gate_;  // its limits; its state is s_.gate
   RobustState<T> s_;
-  bool started_ = false;
-  std::uint32_t flags_ = 0;
-  Quat<T> q_gyro_, q_inc_;
-  Vec3 acc_lp1_, acc_lp2_, gyr_rest_lp_, acc_rest_lp_, corr_lp_;
-  Mat3 r_lp_, bias_p_, r_ig_ = Mat3::Identity();
-  bool heading_set_ = false;
-  T fast_left_ = 0, since_mag_ = 0, since_start_ = 0, start_wait_ = 0;
-  T cand_norm_ = 0, cand_dip_ = 0;
-  T bias_elapsed_ = 0;
-  bool seeded_reference_ = false;
   static constexpr double kBiasStep = 0.0095;  // s: just under 100 Hz's step
-  bool cand_valid_ = false;
-  Quat<T> q_head_, q_out_;
-  T head_cos_ = 1, head_sin_ = 0;
   detail::LowPassCoefficient<T> a_acc_, a_rest_, a_bias_, a_ref_, a_learn_, a_heading_,
       a_heading_fast_, a_candidate_;
   detail::ButterworthLowPass<T> acc_bw_;

@@ -60,6 +60,12 @@ struct InputLimits {
 template <typename T>
 class InputGate {
  public:
+  /// The gate's changing state (a filter keeps it in its own State struct).
+  struct State {
+    bool have_time = false;
+    std::int64_t last_t_ns = 0;
+    int bad_time_run = 0;
+  };
   struct Result {
     std::uint32_t flags = kFlagNone;
     T dt = T(0);
@@ -70,13 +76,14 @@ class InputGate {
   };
 
   explicit InputGate(InputLimits<T> limits = {}) : limits_(limits) {}
-  void reset() {
-    have_time_ = false;
-    bad_time_run_ = 0;
-  }
+  void reset() { st_ = {}; }
   const InputLimits<T>& limits() const { return limits_; }
+  const State& state() const { return st_; }
+  void set_state(const State& st) { st_ = st; }
 
-  Result check(const ImuSample<T>& s) {
+  Result check(const ImuSample<T>& s) { return check(s, st_); }
+  /// The same check on a state kept outside the gate.
+  Result check(const ImuSample<T>& s, State& st) const {
     Result r;
     const bool gyr_ok = s.gyr.allFinite() && s.gyr.cwiseAbs().maxCoeff() <= limits_.max_gyr;
     const T acc_n = s.acc.norm();
@@ -87,25 +94,25 @@ class InputGate {
     if (!acc_ok) r.flags |= kFlagBadAcc;
     if (s.has_mag && !mag_ok) r.flags |= kFlagBadMag;
 
-    if (!have_time_) {
+    if (!st.have_time) {
       r.first = true;
       r.dt = T(0);
     } else {
-      const std::int64_t step = s.t_ns - last_t_ns_;
+      const std::int64_t step = s.t_ns - st.last_t_ns;
       r.dt = T(static_cast<double>(step) * 1e-9);
       if (step <= 0 || r.dt > limits_.max_dt) {
         r.flags |= kFlagBadTime;
-        if (++bad_time_run_ >= limits_.resync_after) {
-          last_t_ns_ = s.t_ns;  // the clock jumped: follow it from here
-          bad_time_run_ = 0;
+        if (++st.bad_time_run >= limits_.resync_after) {
+          st.last_t_ns = s.t_ns;  // the clock jumped: follow it from here
+          st.bad_time_run = 0;
         }
         return r;
       }
     }
-    bad_time_run_ = 0;
+    st.bad_time_run = 0;
     if (!gyr_ok) return r;  // without a gyro reading nothing is predicted or corrected
-    have_time_ = true;
-    last_t_ns_ = s.t_ns;
+    st.have_time = true;
+    st.last_t_ns = s.t_ns;
     r.use_gyr = true;
     r.use_acc = acc_ok;
     r.use_mag = s.has_mag && mag_ok;
@@ -114,9 +121,7 @@ class InputGate {
 
  private:
   InputLimits<T> limits_;
-  bool have_time_ = false;
-  std::int64_t last_t_ns_ = 0;
-  int bad_time_run_ = 0;
+  State st_;
 };
 
 }  // namespace mimu::fusion
