@@ -172,6 +172,7 @@ struct RobustState {
   Quat<T> q_head = math::identity_quat<T>();  // I -> ENU, from heading_offset
   Quat<T> q_out = math::identity_quat<T>();   // sensor -> ENU
   T head_cos = 1, head_sin = 0;               // of heading_offset
+  std::uint32_t heading_turns = 0;            // small turns since the last exact sin/cos
   math::Vec3<T> acc_lp1 = math::Vec3<T>::Zero(), acc_lp2 = math::Vec3<T>::Zero();
   detail::ButterworthState<T> acc_bw;
   math::Vec3<T> gyr_rest_lp = math::Vec3<T>::Zero(), acc_rest_lp = math::Vec3<T>::Zero();
@@ -367,15 +368,15 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.since_start += dt;
 
     // Gyro frame: strapdown integration of the bias-corrected rate (Eq. 8).
-    s_.q_gyro = math::quat_normalized(math::quat_multiply(
-        s_.q_gyro, math::quat_from_rotation_vector<T>(Vec3((in.gyr - s_.bias) * dt))));
+    s_.q_gyro = math::quat_normalized(
+        math::quat_multiply(s_.q_gyro, small_rotation(Vec3((in.gyr - s_.bias) * dt))));
 
     Vec3 correction = Vec3::Zero();  // earth-frame correction this step, rad
     if (g.use_acc) {
       detect_rest(in, dt);
       correction += correct_inclination(in.acc, dt);
     }
-    const Quat<T> q_ig = math::quat_multiply(s_.q_inc, s_.q_gyro);  // sensor -> I
+    const Quat<T> q_ig = horizontal_times(s_.q_inc, s_.q_gyro);  // sensor -> I
     s_.r_ig = math::rotation_matrix(q_ig);
     bool heading_corrected = false;
     if (mag_ok) {
@@ -407,9 +408,74 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.head_cos = c * c - sn * sn;
     s_.head_sin = T(2) * c * sn;
   }
-  /// Sensor -> ENU from sensor -> I (q_inclination (x) q_gyro).
+  /// Turns delta by a step d. The steps are tiny (the gain times the
+  /// innovation), so the half-angle rotation's sine and cosine come from
+  /// their series instead of two library calls; an exact sin/cos every
+  /// kHeadingResync steps keeps the rounding of the chained turns from
+  /// adding up.
+  void turn_heading(T d) {
+    const T delta = wrap(s_.heading_offset + d);
+    const T h = d / T(2);
+    if (!(std::abs(h) < T(kSmallAngle)) || ++s_.heading_turns >= kHeadingResync) {
+      s_.heading_turns = 0;
+      set_heading(delta);
+      return;
+    }
+    s_.heading_offset = delta;
+    const T x = h * h;
+    const T ch = T(1) - x * (T(1) / T(2) - x * (T(1) / T(24) - x / T(720)));
+    const T sh = h * (T(1) - x * (T(1) / T(6) - x * (T(1) / T(120) - x / T(5040))));
+    T c = s_.q_head[0] * ch - s_.q_head[3] * sh;
+    T sn = s_.q_head[3] * ch + s_.q_head[0] * sh;
+    if (c < T(0)) {  // the sign set_heading gives for delta in (-pi, pi]
+      c = -c;
+      sn = -sn;
+    }
+    s_.q_head = Quat<T>(c, T(0), T(0), sn);
+    s_.head_cos = c * c - sn * sn;
+    s_.head_sin = T(2) * c * sn;
+  }
+
+  /// [cos(a/2), sin(a/2) rv/a] for the rotation vector rv of angle a. One
+  /// step's angle is small (below kSmallAngle = 0.05 rad up to 2,900 deg/s
+  /// at 1 kHz and 290 deg/s at 100 Hz): there the series to x^3 in
+  /// x = (a/2)^2 are exact to 4e-18, below double rounding; larger angles
+  /// take the library's sin and cos.
+  static Quat<T> small_rotation(const Vec3& rv) {
+    const T a2 = rv.squaredNorm();
+    if (!(a2 < T(4 * kSmallAngle * kSmallAngle))) return math::quat_from_rotation_vector<T>(rv);
+    const T x = a2 / T(4);
+    const T c = T(1) - x * (T(1) / T(2) - x * (T(1) / T(24) - x / T(720)));
+    const T s = T(0.5) * (T(1) - x * (T(1) / T(6) - x * (T(1) / T(120) - x / T(5040))));
+    return Quat<T>(c, s * rv[0], s * rv[1], s * rv[2]);
+  }
+
+  /// atan2(y, x) for the heading innovation, which is mostly a few degrees:
+  /// for |y / x| < 0.1 with x > 0 the arctangent's series to z^15 (error
+  /// below 1e-17); otherwise the library call.
+  static T small_atan2(T y, T x) {
+    if (!(x > T(0)) || !(std::abs(y) < T(0.1) * x)) return std::atan2(y, x);
+    const T z = y / x, w = z * z;
+    return z * (T(1) - w * (T(1) / T(3) -
+                            w * (T(1) / T(5) -
+                                 w * (T(1) / T(7) -
+                                      w * (T(1) / T(9) -
+                                           w * (T(1) / T(11) - w * (T(1) / T(13) - w / T(15))))))));
+  }
+
+  /// h (x) q for a turn h about a horizontal axis (h[3] = 0, as
+  /// q_inclination): the product without the terms that are zero.
+  static Quat<T> horizontal_times(const Quat<T>& h, const Quat<T>& q) {
+    return Quat<T>(h[0] * q[0] - h[1] * q[1] - h[2] * q[2], h[0] * q[1] + h[1] * q[0] + h[2] * q[3],
+                   h[0] * q[2] - h[1] * q[3] + h[2] * q[0],
+                   h[0] * q[3] + h[1] * q[2] - h[2] * q[1]);
+  }
+  /// Sensor -> ENU from sensor -> I (q_inclination (x) q_gyro); q_heading
+  /// turns about the vertical only (x = y = 0), so its product is shorter.
   Quat<T> compose(const Quat<T>& q_ig) const {
-    return math::quat_normalized(math::quat_multiply(s_.q_head, q_ig));
+    const T c = s_.q_head[0], sn = s_.q_head[3];
+    return math::quat_normalized(Quat<T>(c * q_ig[0] - sn * q_ig[3], c * q_ig[1] - sn * q_ig[2],
+                                         c * q_ig[2] + sn * q_ig[1], c * q_ig[3] + sn * q_ig[0]));
   }
 
   void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
@@ -487,7 +553,7 @@ class RobustFilter final : public OrientationFilter<T> {
     // geometric phase of the path), a heading drift under strong shaking.
     if (v[2] <= T(-0.999)) return Vec3::Zero();  // upside-down lp: leave it to the next steps
     const Quat<T> q_new = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
-    Quat<T> qc = math::quat_multiply(q_new, math::quat_conjugate(s_.q_inc));
+    Quat<T> qc = horizontal_times(q_new, math::quat_conjugate(s_.q_inc));
     if (qc[0] < T(0)) qc = -qc;
     s_.q_inc = q_new;
     // Rotation vector of this step's (small) change: 2 asin(|qc_v|) ~
@@ -535,10 +601,11 @@ class RobustFilter final : public OrientationFilter<T> {
     Vec3 m_i;
     const T h = measure_field(mag, m_i);
     if (!(h > T(1e-6) * s_.mag_norm)) return false;  // field vertical: no azimuth
-    const T azimuth = std::atan2(m_i[0], m_i[1]);    // of the field, clockwise from I's y
     if (!s_.mag_ref_valid) learn_reference();
-
-    s_.heading_innovation = wrap(azimuth - s_.heading_offset);
+    // The field's azimuth (clockwise from I's y) minus delta, from the
+    // horizontal field turned back by delta.
+    s_.heading_innovation = small_atan2(m_i[0] * s_.head_cos - m_i[1] * s_.head_sin,
+                                        m_i[1] * s_.head_cos + m_i[0] * s_.head_sin);
     std::uint32_t reasons = 0;
     const bool learning = !s_.seeded_reference && s_.since_start < c_.learn_s;
     if (learning) {
@@ -588,12 +655,12 @@ class RobustFilter final : public OrientationFilter<T> {
     }
 
     if (!s_.heading_set) {
-      set_heading(azimuth);
+      set_heading(std::atan2(m_i[0], m_i[1]));
       s_.heading_set = true;
     } else {
       const T k = s_.fast_left > 0 ? a_heading_fast_(dt_mag) : heading_gain(dt_mag);
       s_.fast_left -= dt_mag;
-      set_heading(wrap(s_.heading_offset + k * s_.heading_innovation));
+      turn_heading(k * s_.heading_innovation);
     }
     s_.flags |= kFlagMagUsed;
     return true;
@@ -725,6 +792,8 @@ class RobustFilter final : public OrientationFilter<T> {
   InputGate<T> gate_;  // its limits; its state is s_.gate
   RobustState<T> s_;
   static constexpr double kBiasStep = 0.0095;  // s: just under 100 Hz's step
+  static constexpr double kSmallAngle = 0.05;  // rad: below it, series instead of sin/cos
+  static constexpr std::uint32_t kHeadingResync = 1024;
   detail::LowPassCoefficient<T> a_acc_, a_rest_, a_bias_, a_ref_, a_learn_, a_heading_,
       a_heading_fast_, a_candidate_;
   detail::ButterworthLowPass<T> acc_bw_;

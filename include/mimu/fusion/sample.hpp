@@ -86,10 +86,13 @@ class InputGate {
   Result check(const ImuSample<T>& s, State& st) const {
     Result r;
     const bool gyr_ok = s.gyr.allFinite() && s.gyr.cwiseAbs().maxCoeff() <= limits_.max_gyr;
-    const T acc_n = s.acc.norm();
-    const bool acc_ok = s.acc.allFinite() && acc_n > T(1e-6) && acc_n <= limits_.max_acc;
-    const T mag_n = s.mag.norm();
-    const bool mag_ok = s.mag.allFinite() && mag_n > T(1e-6) && mag_n <= limits_.max_mag;
+    // Squared norms against squared limits: the same decisions, no sqrt.
+    const T acc_n2 = s.acc.squaredNorm();
+    const bool acc_ok =
+        s.acc.allFinite() && acc_n2 > T(1e-12) && acc_n2 <= limits_.max_acc * limits_.max_acc;
+    const T mag_n2 = s.mag.squaredNorm();
+    const bool mag_ok =
+        s.mag.allFinite() && mag_n2 > T(1e-12) && mag_n2 <= limits_.max_mag * limits_.max_mag;
     if (!gyr_ok) r.flags |= kFlagBadGyr;
     if (!acc_ok) r.flags |= kFlagBadAcc;
     if (s.has_mag && !mag_ok) r.flags |= kFlagBadMag;
