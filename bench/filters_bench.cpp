@@ -3,11 +3,15 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "bench_registry.hpp"
 #include "mimu/fusion/registry.hpp"
+#include "mimu/io/readers.hpp"
 
 namespace mimu::bench {
 
@@ -55,6 +59,54 @@ void bm_filter_update(benchmark::State& state, const char* name) {
   state.SetItemsProcessed(state.iterations());
 }
 
+/// Real samples: BROAD trial 01 (286 Hz, 9D, mostly moving), from
+/// $MIMU_BROAD_DIR or the build's configured folder; empty when absent.
+std::vector<fusion::ImuSample<double>> broad_stream() {
+  const char* env = std::getenv("MIMU_BROAD_DIR");
+  const std::filesystem::path dir = env ? env : MIMU_BENCH_BROAD_DIR;
+  const auto file = dir / "01_undisturbed_slow_rotation_A.hdf5";
+  std::vector<fusion::ImuSample<double>> out;
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) return out;
+  try {
+    const io::Recording rec = io::read_recording(file.string());
+    out.resize(rec.size());
+    for (std::size_t i = 0; i < rec.size(); ++i) {
+      out[i].t_ns = rec.time_ns[i];
+      out[i].gyr = rec.gyr[i];
+      out[i].acc = rec.acc[i];
+      out[i].mag = rec.mag[i];
+      out[i].has_mag = rec.mag[i].allFinite();
+    }
+  } catch (const std::exception&) {
+    out.clear();  // unreadable: the benchmark reports itself skipped
+  }
+  return out;
+}
+
+/// One update on the real samples, in order; the filter is rebuilt at the
+/// end of the recording, so every update is a real one.
+void bm_filter_update_broad(benchmark::State& state, const char* name) {
+  static const auto stream = broad_stream();
+  if (stream.empty()) {
+    state.SkipWithError("BROAD trial 01 not found (set MIMU_BROAD_DIR)");
+    return;
+  }
+  auto filter = fusion::make_filter<double>(name);
+  std::size_t i = 0;
+  for (auto _ : state) {
+    filter->update(stream[i]);
+    benchmark::DoNotOptimize(filter->quaternion());
+    if (++i == stream.size()) {
+      state.PauseTiming();
+      filter = fusion::make_filter<double>(name);
+      i = 0;
+      state.ResumeTiming();
+    }
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
 }  // namespace
 
 void register_filter_benchmarks() {
@@ -68,6 +120,8 @@ void register_filter_benchmarks() {
         [name](benchmark::State& s) { bm_filter_update<double>(s, name); });
     benchmark::RegisterBenchmark((std::string("update/") + name + "/float").c_str(),
                                  [name](benchmark::State& s) { bm_filter_update<float>(s, name); });
+    benchmark::RegisterBenchmark((std::string("broad/") + name + "/double").c_str(),
+                                 [name](benchmark::State& s) { bm_filter_update_broad(s, name); });
   }
 }
 

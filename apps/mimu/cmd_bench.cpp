@@ -1,5 +1,6 @@
-// mimu bench: ns per filter update (median of repetitions), the ratio to
-// Madgwick measured in the same run, and how many 1 kHz nodes one core runs.
+// mimu bench: ns per filter update (median of repetitions) on a synthetic
+// stream and on BROAD's real samples, the ratio to Madgwick measured in the
+// same run on the same stream, and how many 1 kHz nodes one core runs.
 #include <fmt/format.h>
 
 #include <map>
@@ -78,10 +79,17 @@ void run_bench(const BenchArgs& a) {
   MedianCollector rep;
   fmt::print(stderr, "running filter benchmarks ({} repetitions each)...\n", a.repetitions);
   benchmark::RunSpecifiedBenchmarks(&rep);
-  const double base = rep.ns.count("update/madgwick/double") ? rep.ns["update/madgwick/double"] : 0;
+  // Ratios against Madgwick (double) on the same stream: the synthetic one
+  // for update/..., BROAD's real samples for broad/....
+  const auto base_for = [&rep](const std::string& name) {
+    const std::string key =
+        name.rfind("broad/", 0) == 0 ? "broad/madgwick/double" : "update/madgwick/double";
+    return rep.ns.count(key) ? rep.ns[key] : 0.0;
+  };
   fmt::print("{:<28} {:>12} {:>16} {:>22}\n", "benchmark", "ns/update", "x madgwick(dbl)",
              "1 kHz nodes per core");
   for (const auto& [name, ns] : rep.ns) {
+    const double base = base_for(name);
     fmt::print("{:<28} {:>12.1f} {:>16.2f} {:>22.0f}\n", name, ns, base > 0 ? ns / base : 0.0,
                ns > 0 ? 1e9 / (ns * 1000.0) : 0.0);
   }
