@@ -1,20 +1,24 @@
 // libFuzzer target for the hub's whole session, not only its decoders: one
 // in-process hub (one simulated node at 1 kHz, the built-in plugins, a
-// recording folder, a web folder) serves on 127.0.0.1; each input is the
-// byte stream of one client connection, sent over TCP to the real server
-// (binary protocol or HTTP, told apart by the server as always), then the
-// client's half is closed and everything the hub answers is read. So the
-// sniffer, both session types, the control handler, recording, plugins and
-// the reply encoding all run on fuzzed input. The hub must never crash, and
-// every binary-protocol reply it sends must be a well-framed message whose
-// JSON parses (valid UTF-8).
+// recording folder, a web folder) whose control handler and pipeline a
+// second, fuzzer-driven server core shares. Each input is the byte stream of
+// one client connection: it is written into one end of a socket pair whose
+// other end becomes the session's socket, handed to the same session code
+// the server's sniffer starts (binary protocol or HTTP, told apart by the
+// first 4 bytes as the server does). The fuzzer thread then runs the I/O
+// context until nothing is ready, reads what the session answered and
+// closes it. No TCP handshake, no I/O thread, no read deadlines: the
+// sniffer's choice, both session types, the control handler, recording,
+// plugins and the reply encoding run on fuzzed input at thousands of inputs
+// per second. The hub must never crash, and every binary-protocol reply it
+// sends must be a well-framed message whose JSON parses (valid UTF-8); every
+// HTTP answer must start with a status line.
 // Built with clang++-14 -fsanitize=fuzzer,address,undefined (fuzz/CMakeLists.txt).
-#include <netinet/in.h>
-#include <poll.h>
+#include <fcntl.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
-#include <chrono>
+#include <cerrno>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -26,6 +30,7 @@
 
 #include "mimu/hub/hub.hpp"
 #include "mimu/hub/server/protocol.hpp"
+#include "server_impl.hpp"
 
 namespace fs = std::filesystem;
 using namespace mimu::hub;
@@ -37,6 +42,7 @@ namespace {
 constexpr const char* kToken = "0f3c9a7e21b84d6f9e0a5c3b7d1f2e48";
 
 std::unique_ptr<Hub> g_hub;
+std::unique_ptr<Server::Impl> g_srv;
 fs::path g_dir;
 std::uint64_t g_inputs = 0;
 
@@ -57,24 +63,15 @@ void start_hub() {
   o.record_dir = g_dir / "rec";
   g_hub = std::make_unique<Hub>(o);
   g_hub->start();
+  // The fuzzer's own server core: the hub's options, control and pipeline,
+  // its I/O context run by this thread only.
+  g_srv = std::make_unique<Server::Impl>(g_hub->control(), g_hub->pipeline(), o.server);
   std::atexit([] {
+    g_srv.reset();
     g_hub.reset();
     std::error_code ec;
     fs::remove_all(g_dir, ec);
   });
-}
-
-int connect_hub() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(g_hub->port());
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    std::perror("session fuzzer: connect to the hub");
-    std::abort();  // the hub stopped listening: that is a finding
-  }
-  return fd;
 }
 
 bool looks_like_http(const std::uint8_t* d, std::size_t n) {
@@ -85,6 +82,11 @@ bool looks_like_http(const std::uint8_t* d, std::size_t n) {
   return false;
 }
 
+[[noreturn]] void finding(const char* what) {
+  std::fprintf(stderr, "session fuzzer: %s\n", what);
+  std::abort();
+}
+
 // Every complete message the hub sent must be well framed, and its JSON
 // must parse: an encoder that let invalid UTF-8 through fails here.
 void check_protocol_replies(const std::string& out) {
@@ -92,20 +94,25 @@ void check_protocol_replies(const std::string& out) {
   for (;;) {
     const auto r = proto::decode_message(rest, proto::kMaxHubMessage);
     if (r.status == proto::DecodeResult::Status::kNeedMore) return;  // cut by our close
-    if (r.status == proto::DecodeResult::Status::kError) {
-      std::fprintf(stderr, "session fuzzer: the hub sent a malformed message: %s\n",
-                   r.error.c_str());
-      std::abort();
-    }
-    const auto t = r.message.type;
-    if (t != proto::MsgType::kData) {
+    if (r.status == proto::DecodeResult::Status::kError)
+      finding("the hub sent a malformed message");
+    if (r.message.type != proto::MsgType::kData) {
       const auto j = nlohmann::json::parse(r.message.payload, nullptr, false);
-      if (j.is_discarded() || !j.is_object()) {
-        std::fprintf(stderr, "session fuzzer: the hub sent a message that is not a JSON object\n");
-        std::abort();
-      }
+      if (j.is_discarded() || !j.is_object()) finding("the hub sent a message that is not JSON");
     }
     rest.remove_prefix(r.consumed);
+  }
+}
+
+// Reads what is waiting on the client's end without blocking.
+bool drain(int fd, std::string& out) {
+  bool got = false;
+  char buf[16384];
+  for (;;) {
+    const ssize_t n = ::recv(fd, buf, sizeof buf, MSG_DONTWAIT);
+    if (n <= 0) return got;
+    got = true;
+    if (out.size() < (8u << 20)) out.append(buf, static_cast<std::size_t>(n));
   }
 }
 
@@ -117,29 +124,72 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  const int fd = connect_hub();
-  std::size_t off = 0;
+  // Fewer than 4 bytes: the sniffer waits for more, then its deadline closes
+  // the connection unread; there is no session to drive.
+  if (size < 4) return 0;
+  int sv[2];
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) != 0) finding("socketpair failed");
+  const int client = sv[1];
+  // Room for a whole input, so that writing it never blocks this thread.
+  const int room = 1 << 20;
+  (void)::setsockopt(client, SOL_SOCKET, SO_SNDBUF, &room, sizeof room);
+  (void)::setsockopt(sv[0], SOL_SOCKET, SO_RCVBUF, &room, sizeof room);
+  std::size_t off = 4;
   while (off < size) {
-    const ssize_t n = ::send(fd, data + off, size - off, MSG_NOSIGNAL);
-    if (n <= 0) break;  // the hub closed on malformed input
+    const ssize_t n = ::send(client, data + off, size - off, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n <= 0) break;
     off += static_cast<std::size_t>(n);
   }
-  ::shutdown(fd, SHUT_WR);
-  // Read until the hub closes, 20 ms without a byte (a request still
-  // waiting for its body) or 200 ms in all (an event stream, a subscription).
-  std::string out;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(200);
-  while (std::chrono::steady_clock::now() < until) {
-    pollfd p{fd, POLLIN, 0};
-    if (::poll(&p, 1, 20) <= 0) break;
-    char buf[16384];
-    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    if (n <= 0) break;
-    out.append(buf, static_cast<std::size_t>(n));
-    if (out.size() > (8u << 20)) break;
+  ::shutdown(client, SHUT_WR);
+
+  Server::Impl& srv = *g_srv;
+  srv.io.restart();
+  {
+    ConnectionSlot slot = srv.take_slot();
+    if (!slot) finding("a connection slot leaked");
+    tcp::socket s(srv.io);
+    boost::system::error_code ec;
+    s.assign(tcp::v4(), sv[0], ec);
+    if (ec) finding("cannot hand the socket pair to asio");
+    std::string prefix(reinterpret_cast<const char*>(data), 4);
+    // The sniffer's own choice, as in server.cpp.
+    try {
+      if (looks_like_http(data, size))
+        start_http_session(srv, std::move(s), std::move(prefix), std::move(slot));
+      else
+        start_protocol_session(srv, std::move(s), std::move(prefix), std::move(slot));
+    } catch (const std::exception&) {
+      // What the sniffer catches and counts: not a crash.
+    }
   }
-  ::close(fd);
-  if (!looks_like_http(data, size)) check_protocol_replies(out);
+  // Run the session until it has nothing left to do now (its requests
+  // answered; timers and frames still pending), reading its answers.
+  std::string out;
+  for (int round = 0; round < 64; ++round) {
+    const std::size_t ran = srv.io.poll();
+    const bool got = drain(client, out);
+    if (ran == 0 && !got) break;
+  }
+  // Then it is closed, as the server closes it on stop, and the aborted
+  // handlers run.
+  std::vector<std::shared_ptr<Closable>> live;
+  {
+    std::lock_guard lock(srv.sessions_mutex);
+    for (auto& w : srv.sessions)
+      if (auto p = w.lock()) live.push_back(p);
+    srv.sessions.clear();
+  }
+  for (auto& p : live) p->close_now();
+  live.clear();
+  srv.io.poll();
+  drain(client, out);
+  ::close(client);
+  if (looks_like_http(data, size)) {
+    if (!out.empty() && out.rfind("HTTP/1.1 ", 0) != 0)
+      finding("an HTTP answer without status line");
+  } else {
+    check_protocol_replies(out);
+  }
   // Keep the recording folder small: whatever the inputs started is stopped.
   if (++g_inputs % 2000 == 0) {
     try {

@@ -22,3 +22,16 @@ mimu_add_plugin(cadence cadence/cadence.cpp)
 add_subdirectory(joint_angles)
 add_custom_target(mimu_plugins DEPENDS mimu_plugin_tremor mimu_plugin_cadence
                                        mimu_plugin_joint_angles)
+
+# The process each loaded plugin runs in (plugins/host, plugin_host.hpp),
+# next to the `mimu` binary, where the hub looks for it first.
+add_executable(mimu_plugin_host host/mimu_plugin_host.cpp)
+set_target_properties(mimu_plugin_host PROPERTIES OUTPUT_NAME mimu-plugin-host
+  RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/apps/mimu")
+target_link_libraries(mimu_plugin_host PRIVATE mimu_hub_plugins mimu_warnings)
+install(TARGETS mimu_plugin_host RUNTIME DESTINATION bin)
+# Where the hub finds it in the build tree when it runs from elsewhere (tests).
+target_compile_definitions(mimu_hub_plugins PRIVATE
+  MIMU_PLUGIN_HOST_BUILD_PATH="$<TARGET_FILE:mimu_plugin_host>")
+add_dependencies(mimu_plugins mimu_plugin_host)
+add_dependencies(mimu_cli mimu_plugin_host)

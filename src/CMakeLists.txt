@@ -28,6 +28,11 @@ function(mimu_layer name)
   if(sources)
     add_library(${target} STATIC ${sources})
     target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:mimu_warnings> ${L_PRIVATE_DEPS})
+    # Not config: its sources are what clang-tidy reads (scripts/test.sh), and
+    # clang cannot read GCC's precompiled header.
+    if(NOT name STREQUAL "config")
+      mimu_use_pch(${target})
+    endif()
     set(scope PUBLIC)
   else()
     add_library(${target} INTERFACE)

@@ -53,14 +53,14 @@ endif()
 # Hub plugins: the tests dlopen the real built plugins, and these test
 # plugins that misbehave on purpose (tests/plugins/), from their own folder.
 set(MIMU_TEST_PLUGIN_DIR "${CMAKE_BINARY_DIR}/test-plugins")
-foreach(p failing throwing bad_abi not_a_plugin)
+foreach(p failing throwing bad_abi not_a_plugin crashing hanging)
   add_library(mimu_test_plugin_${p} MODULE plugins/${p}.cpp)
   set_target_properties(mimu_test_plugin_${p} PROPERTIES OUTPUT_NAME ${p} PREFIX "lib"
     LIBRARY_OUTPUT_DIRECTORY "${MIMU_TEST_PLUGIN_DIR}" CXX_VISIBILITY_PRESET hidden)
   target_include_directories(mimu_test_plugin_${p} PRIVATE ${PROJECT_SOURCE_DIR}/include)
   add_dependencies(hub_plugin_test mimu_test_plugin_${p})
 endforeach()
-add_dependencies(hub_plugin_test mimu_plugin_tremor mimu_plugin_cadence)
+add_dependencies(hub_plugin_test mimu_plugin_tremor mimu_plugin_cadence mimu_plugin_host)
 target_include_directories(hub_plugin_test PRIVATE ${PROJECT_SOURCE_DIR}/plugins)
 target_compile_definitions(hub_plugin_test PRIVATE
   MIMU_PLUGIN_DIR="${MIMU_PLUGIN_DIR}"
@@ -98,3 +98,7 @@ if(Python3_Interpreter_FOUND)
   add_test(NAME docs_options COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_docs.py
                                      $<TARGET_FILE:mimu_cli> ${PROJECT_SOURCE_DIR})
 endif()
+# The plugin isolation attack loads the test plugins that crash and hang.
+add_dependencies(security_hub_test mimu_test_plugin_crashing mimu_test_plugin_hanging
+                 mimu_plugin_host)
+target_compile_definitions(security_hub_test PRIVATE MIMU_TEST_PLUGIN_DIR="${MIMU_TEST_PLUGIN_DIR}")

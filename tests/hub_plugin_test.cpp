@@ -6,12 +6,15 @@
 #include <gtest/gtest.h>
 
 #include <unistd.h>
+#include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "mimu/hub/plugins/plugin_host.hpp"
@@ -23,8 +26,17 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Each test plugin runs in its own mimu-plugin-host process. These tests
+// wait for every frame's answer (reply_wait of 5 s), so that values and
+// failures come at the frame that caused them even on a loaded machine.
+PluginLimits waiting_limits() {
+  PluginLimits l;
+  l.reply_wait = std::chrono::seconds(5);
+  return l;
+}
+
 PluginHost make_host() {
-  return PluginHost({MIMU_PLUGIN_DIR, MIMU_TEST_PLUGIN_DIR});
+  return PluginHost({MIMU_PLUGIN_DIR, MIMU_TEST_PLUGIN_DIR}, {}, waiting_limits());
 }
 
 Frame make_frame(std::size_t nodes, std::uint64_t tick, double rate) {
@@ -160,6 +172,91 @@ TEST(PluginHost, UnloadAndReload) {
   EXPECT_TRUE(failures.empty());
   host.unload(b.id);
   host.unload(c.id);
+}
+
+// --- Isolation: a plugin's crash or hang is its own process's -------------
+
+// A plugin that segfaults takes down its process only: the host counts the
+// crash, starts it again after a back-off, and unloads it after
+// max_restarts; the other plugin's values never stop.
+TEST(PluginHost, ACrashingPluginIsRestartedThenUnloadedAndTheOthersGoOn) {
+  PluginLimits l = waiting_limits();
+  l.first_backoff = std::chrono::milliseconds(10);
+  l.max_restarts = 2;
+  PluginHost host({MIMU_PLUGIN_DIR, MIMU_TEST_PLUGIN_DIR}, {}, l);
+  const PluginInfo crashing = host.load("crashing", {{"crash_at", 3}}, 1, 100.0);
+  const PluginInfo steady = host.load("failing", {{"fail_at", 1000000}}, 1, 100.0);
+  std::vector<DerivedValue> out;
+  std::vector<std::string> failures;
+  std::size_t steady_values = 0, crashing_values = 0;
+  std::uint64_t t = 0;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (host.list().size() == 2 && std::chrono::steady_clock::now() < until) {
+    out.clear();
+    host.process(make_frame(1, t++, 100.0), out, failures);
+    for (const auto& v : out) {
+      if (v.plugin_id == steady.id) ++steady_values;
+      if (v.plugin_id == crashing.id) ++crashing_values;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  // Three lives of two frames each, three crashes, the last one unloads it.
+  ASSERT_EQ(failures.size(), 3u) << (failures.empty() ? "" : failures.back());
+  for (const auto& f : failures) {
+    EXPECT_NE(f.find(crashing.id), std::string::npos) << f;
+    EXPECT_NE(f.find("crashed"), std::string::npos) << f;
+  }
+  EXPECT_NE(failures[0].find("restarting in 10 ms"), std::string::npos) << failures[0];
+  EXPECT_NE(failures[1].find("restarting in 20 ms"), std::string::npos) << failures[1];
+  EXPECT_NE(failures[2].find("unloaded after 2 restarts"), std::string::npos) << failures[2];
+  EXPECT_EQ(crashing_values, 6u);
+  ASSERT_EQ(host.list().size(), 1u);
+  EXPECT_EQ(host.list()[0].id, steady.id);
+  EXPECT_EQ(steady_values, t);  // one value per frame, every frame
+}
+
+// A plugin that never returns from on_frame holds up nobody: process()
+// returns within reply_wait, the watchdog kills the process, the plugin is
+// started again and its values come back; destroying the host does not wait
+// for a hung plugin either.
+TEST(PluginHost, AHungPluginIsKilledByTheWatchdogAndRestarted) {
+  PluginLimits l;
+  l.reply_wait = std::chrono::milliseconds(20);
+  l.watchdog = std::chrono::milliseconds(200);
+  l.first_backoff = std::chrono::milliseconds(10);
+  auto host = std::make_unique<PluginHost>(
+      std::vector<fs::path>{MIMU_PLUGIN_DIR, MIMU_TEST_PLUGIN_DIR}, fs::path{}, l);
+  const PluginInfo hanging = host->load("hanging", {{"hang_at", 3}}, 1, 100.0);
+  std::vector<DerivedValue> out;
+  std::vector<std::string> failures;
+  std::chrono::steady_clock::duration slowest{};
+  std::size_t values_after_restart = 0;
+  std::uint64_t t = 0;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (values_after_restart < 2 && std::chrono::steady_clock::now() < until) {
+    out.clear();
+    const auto t0 = std::chrono::steady_clock::now();
+    host->process(make_frame(1, t++, 100.0), out, failures);
+    slowest = std::max(slowest, std::chrono::steady_clock::now() - t0);
+    if (!failures.empty())
+      for (const auto& v : out)
+        if (v.plugin_id == hanging.id) ++values_after_restart;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(failures.size(), 1u);
+  EXPECT_NE(failures[0].find("hung"), std::string::npos) << failures[0];
+  EXPECT_NE(failures[0].find("restarting"), std::string::npos) << failures[0];
+  EXPECT_EQ(values_after_restart, 2u);
+  // reply_wait plus the kill of one process, with room for a loaded machine.
+  EXPECT_LT(slowest, std::chrono::milliseconds(150));
+  ASSERT_EQ(host->list().size(), 1u);
+  EXPECT_EQ(host->list()[0].hangs, 1u);
+  EXPECT_EQ(host->list()[0].restarts, 1u);
+  // Hang it again (frame 3 of its second life), then destroy the host.
+  for (int k = 0; k < 3; ++k) host->process(make_frame(1, t++, 100.0), out, failures);
+  const auto t0 = std::chrono::steady_clock::now();
+  host.reset();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(1));
 }
 
 // --- What the example plugins find ----------------------------------------

@@ -20,6 +20,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
@@ -618,4 +619,99 @@ TEST(SecurityHub, BadQueryNumbersAndUnknownConfigKeysAreRefused) {
   EXPECT_EQ(status_code(r), 400) << r;
   EXPECT_NE(r.find("'rte'"), std::string::npos) << r;
   expect_serving(hub);
+}
+
+namespace {
+
+/// One control request on a protocol connection that said hello; its reply
+/// (null when none came within 5 s). Other messages are skipped.
+json request(int fd, std::string& in, int id, const std::string& op, json body = json::object()) {
+  body["id"] = id;
+  body["op"] = op;
+  send_all(fd, proto::encode_message(proto::MsgType::kRequest, body.dump()));
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < until) {
+    in += read_some(fd, 50ms);
+    std::string_view rest = in;
+    for (;;) {
+      const auto r = proto::decode_message(rest, proto::kMaxHubMessage);
+      if (r.status != proto::DecodeResult::Status::kMessage) break;
+      rest.remove_prefix(r.consumed);
+      if (r.message.type != proto::MsgType::kReply) continue;
+      const json j = json::parse(r.message.payload);
+      if (j.value("id", 0) == id) {
+        in.erase(0, in.size() - rest.size());
+        return j;
+      }
+    }
+    in.erase(0, in.size() - rest.size());
+  }
+  return json();
+}
+
+}  // namespace
+
+// Plugins run in processes of their own: one that segfaults and one that
+// hangs in on_frame, loaded while the hub records, are counted and started
+// again; the recording loses no frame, clients are still served, and SIGTERM
+// still stops the hub within 2 s.
+TEST(SecurityHub, CrashingAndHangingPluginsCostNoFrameAndNoShutdown) {
+  const fs::path dir = temp_dir("plugins_rec");
+  const fs::path file = dir / "run.csv";
+  HubProcess hub("plugins", {"--record", file.string(), "--plugin-dir", MIMU_TEST_PLUGIN_DIR});
+  ASSERT_NE(hub.port, 0) << hub.err();
+  const int fd = connect_to(hub.port);
+  ASSERT_GE(fd, 0);
+  send_all(fd, hello(kToken));
+  std::string in;
+  int id = 0;
+  const json crash =
+      request(fd, in, ++id, "plugin_load", {{"name", "crashing"}, {"config", {{"crash_at", 20}}}});
+  ASSERT_TRUE(crash.value("ok", false)) << crash.dump() << hub.err();
+  const json hang =
+      request(fd, in, ++id, "plugin_load", {{"name", "hanging"}, {"config", {{"hang_at", 30}}}});
+  ASSERT_TRUE(hang.value("ok", false)) << hang.dump() << hub.err();
+  // Wait until the crashing plugin has crashed twice and the hanging one
+  // has been killed by the watchdog once (100 frames/s: 0.2 s and 0.3 s in,
+  // then after each restart's back-off).
+  std::uint64_t crashes = 0, hangs = 0, restarts = 0;
+  const auto until = std::chrono::steady_clock::now() + 20s;
+  while (std::chrono::steady_clock::now() < until && (crashes < 2 || hangs < 1)) {
+    std::this_thread::sleep_for(200ms);
+    const json s = request(fd, in, ++id, "status");
+    ASSERT_TRUE(s.is_object()) << "no status reply: " << hub.err();
+    crashes = hangs = restarts = 0;
+    for (const auto& p : s.value("plugins", json::array())) {
+      crashes += p.value("crashes", 0u);
+      hangs += p.value("hangs", 0u);
+      restarts += p.value("restarts", 0u);
+    }
+  }
+  EXPECT_GE(crashes, 2u) << hub.err();
+  EXPECT_GE(hangs, 1u) << hub.err();
+  EXPECT_GE(restarts, 2u);
+  ::close(fd);
+  expect_serving(hub);
+  const std::string log = hub.err();
+  EXPECT_NE(log.find("crashed"), std::string::npos) << log;
+  EXPECT_NE(log.find("hung"), std::string::npos) << log;
+
+  // A hung plugin may be in on_frame right now: SIGTERM stops the hub anyway.
+  kill(hub.pid, SIGTERM);
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(hub.wait_exit(5s), 0) << hub.err();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 2s);
+
+  // Every tick from the first recorded to the last, each with both nodes.
+  std::ifstream csv(file);
+  std::string line;
+  std::getline(csv, line);  // the header
+  std::map<std::uint64_t, int> rows;
+  while (std::getline(csv, line))
+    if (!line.empty()) ++rows[std::stoull(line.substr(0, line.find(',')))];
+  ASSERT_GT(rows.size(), 100u);
+  const std::uint64_t first = rows.begin()->first, last = rows.rbegin()->first;
+  EXPECT_EQ(rows.size(), last - first + 1) << "frames lost in the recording";
+  for (const auto& [tick, n] : rows) EXPECT_EQ(n, 2) << "tick " << tick;
+  fs::remove_all(dir);
 }

@@ -35,7 +35,13 @@ class PluginHostService : public PluginService,
   nlohmann::json list() const override {
     nlohmann::json a = nlohmann::json::array();
     for (const auto& i : host_.list())
-      a.push_back({{"id", i.id}, {"name", i.name}, {"version", i.version}});
+      a.push_back({{"id", i.id},
+                   {"name", i.name},
+                   {"version", i.version},
+                   {"crashes", i.crashes},
+                   {"hangs", i.hangs},
+                   {"restarts", i.restarts},
+                   {"frames_skipped", i.frames_skipped}});
     return a;
   }
   std::vector<std::string> available() const override { return host_.available(); }

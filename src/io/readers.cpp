@@ -187,12 +187,35 @@ class Hdf5Reader {
       if (n != 0 && count > (hsize_t{1} << 31) / n) fail(d.name, "is implausibly large");
       count *= n;
     }
+    check_fits_file(d, count);
     std::vector<T> buf(static_cast<std::size_t>(count));
     if (H5Dread(d.id.get(), mem_type, h5::kAll, h5::kAll, H5P_DEFAULT, buf.data()) < 0) {
       fail(d.name,
            fmt::format("cannot read the data (truncated or corrupt file?){}", h5::error_suffix()));
     }
     return buf;
+  }
+
+  // A dataset cannot hold more values than its file has room for, so a tiny
+  // file whose header claims billions of values is refused before anything
+  // is allocated. The bound allows for compression: deflate, the strongest
+  // filter HDF5 ships, reaches at most about 1032:1 (J. Gailly and M. Adler,
+  // zlib technical details, https://zlib.net/zlib_tech.html).
+  void check_fits_file(const Dataset& d, hsize_t count) const {
+    constexpr std::uint64_t kMaxCompression = 1032;
+    std::error_code ec;
+    const std::uint64_t file_bytes = std::filesystem::file_size(path_, ec);
+    if (ec) fail_file(fmt::format("cannot read its size: {}", ec.message()));
+    h5::Handle type = h5::type_handle(H5Dget_type(d.id.get()));
+    const std::size_t value_bytes = type.valid() ? H5Tget_size(type.get()) : 0;
+    if (value_bytes == 0) fail(d.name, fmt::format("has no value size{}", h5::error_suffix()));
+    const long double claimed = static_cast<long double>(count) * value_bytes;
+    const long double room = static_cast<long double>(file_bytes) * kMaxCompression;
+    if (claimed > room) {
+      fail(d.name, fmt::format("claims {} values of {} bytes ({}), more than the {} byte file "
+                               "can hold even compressed (truncated or corrupt file?)",
+                               count, value_bytes, h5::describe_extent(d.dims), file_bytes));
+    }
   }
 
   // Float N x Cols into Eigen rows. HDF5 converts float32 to double for us.

@@ -13,7 +13,8 @@ namespace {
 using nlohmann::json;
 
 constexpr std::size_t kMaxSubscriptions = 32;
-constexpr std::uint8_t kDerivedStream = 0;  // a subscription to plugins' channels
+constexpr std::uint8_t kDerivedStream = 0;                  // a subscription to plugins' channels
+constexpr std::chrono::milliseconds kWrongTokenDelay{250};  // as the Web API's
 
 struct Subscription {
   std::uint32_t id = 0;
@@ -159,7 +160,7 @@ class ProtocolSession : public FrameConsumer,
                     " is not supported; this hub speaks version " +
                     std::to_string(proto::kVersion));
       if (h.token) {
-        if (!srv_.control.check_token(*h.token)) return fail("wrong token");
+        if (!srv_.control.check_token(*h.token)) return fail_late("wrong token");
         authorized_ = true;
       }
       hello_done_ = true;
@@ -281,6 +282,26 @@ class ProtocolSession : public FrameConsumer,
                           proto::dump_json(json{{"error", proto::safe_text(why, 512)}}));
     arm_timer(2.0);  // a client that does not read its error is closed anyway
     pump();
+  }
+
+  // A wrong token is answered late, as over HTTP, so that guessing costs
+  // time: nothing more is read from this connection, and its error comes
+  // after kWrongTokenDelay; max_connections bounds the guesses in flight.
+  void fail_late(const std::string& why) {
+    if (closing_) return;
+    closing_ = true;
+    ++srv_.protocol_errors;
+    ++srv_.wrong_tokens;
+    timer_.expires_after(kWrongTokenDelay);
+    timer_.async_wait([self = shared_from_this(), why](boost::system::error_code ec) {
+      if (ec || self->closed_) return;
+      self->guarded([&] {
+        proto::append_message(self->ctrl_out_, proto::MsgType::kError,
+                              proto::dump_json(json{{"error", proto::safe_text(why, 512)}}));
+        self->arm_timer(2.0);  // a client that does not read its error is closed anyway
+        self->pump();
+      });
+    });
   }
 
   void encode_frames(std::deque<Pending>& frames, const std::vector<Subscription>& subs,
