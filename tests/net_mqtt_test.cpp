@@ -14,6 +14,8 @@
 #include <sstream>
 #include <thread>
 
+#include <unistd.h>
+
 #include "mimu/net/clock_sync.hpp"
 #include "mimu/net/collector.hpp"
 #include "mimu/net/mqtt_client.hpp"
@@ -239,7 +241,7 @@ TEST(MqttBroker, TwoHubsPublishThroughMosquittoAndTheCollectorLosesNothing) {
 
 TEST(MqttBroker, AnUnreachableBrokerIsAClearError) {
   try {
-    MqttClient c("x", BrokerAddress{"127.0.0.1", 1}, 300ms);
+    MqttClient c("x", BrokerAddress::parse("127.0.0.1:1"), 300ms);
     FAIL() << "connected to port 1";
   } catch (const MqttError& e) {
     EXPECT_NE(std::string(e.what()).find("127.0.0.1:1"), std::string::npos) << e.what();
@@ -419,4 +421,169 @@ TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
   EXPECT_GT(pub.frames_lost(), 0u) << "a backlog past max_backlog_messages is dropped";
   EXPECT_EQ(accounted(), k - k0) << "received " << received << " messages, lost "
                                  << pub.frames_lost() << " frames of " << (k - k0);
+}
+
+namespace {
+
+// A certificate authority, a broker certificate for 127.0.0.1, a client
+// certificate and a mosquitto password file, made with openssl and
+// mosquitto_passwd in a fresh folder.
+struct SecureFiles {
+  std::filesystem::path dir;
+  std::string ca, server_cert, server_key, client_cert, client_key, passwd, password_file;
+};
+
+SecureFiles make_secure_files() {
+  SecureFiles f;
+  f.dir = std::filesystem::temp_directory_path() / fmt::format("mimu_mqtt_tls_{}", ::getpid());
+  std::filesystem::remove_all(f.dir);
+  std::filesystem::create_directories(f.dir);
+  const auto p = [&](const char* n) { return (f.dir / n).string(); };
+  f.ca = p("ca.crt");
+  f.server_cert = p("server.crt");
+  f.server_key = p("server.key");
+  f.client_cert = p("client.crt");
+  f.client_key = p("client.key");
+  f.passwd = p("passwd");
+  f.password_file = p("password.txt");
+  const std::string ec = "-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes";
+  const std::string cmd = fmt::format(
+      "cd '{0}' && openssl req -x509 {1} -keyout ca.key -out ca.crt -days 2 -subj /CN=mimu-test-ca"
+      " && openssl req {1} -keyout server.key -out server.csr -subj /CN=127.0.0.1"
+      " && printf 'subjectAltName=IP:127.0.0.1,DNS:localhost\\n' > san.ext"
+      " && openssl x509 -req -in server.csr -CA ca.crt -CAkey ca.key -CAcreateserial"
+      " -out server.crt -days 2 -extfile san.ext"
+      " && openssl req {1} -keyout client.key -out client.csr -subj /CN=mimu-client"
+      " && openssl x509 -req -in client.csr -CA ca.crt -CAkey ca.key -CAcreateserial"
+      " -out client.crt -days 2"
+      " && mosquitto_passwd -b -c passwd mimu 'c0rrect horse'"
+      // The broker drops root for its own user, which must read these.
+      " && chmod 644 ca.crt server.crt server.key passwd > /dev/null 2>&1",
+      f.dir.string(), ec);
+  if (std::system((cmd + " > /dev/null 2>&1").c_str()) != 0) f.dir.clear();
+  { std::ofstream(f.password_file) << "c0rrect horse\n"; }
+  return f;
+}
+
+}  // namespace
+
+// A broker with a password file and a TLS listener that requires client
+// certificates: the wrong password, no certificate and plain TCP are
+// refused with the broker named; with everything right a hub's stream goes
+// through, the broker is killed mid-stream and started again, the publisher
+// resumes, every frame is either merged by the collector or counted lost by
+// the publisher, and the collector writes the rest in time order.
+TEST(MqttBroker, TlsAndPasswordABrokerRestartMidStreamIsCountedExactly) {
+  const SecureFiles f = make_secure_files();
+  ASSERT_FALSE(f.dir.empty()) << "openssl or mosquitto_passwd failed";
+  LocalBrokerSecurity sec;
+  sec.password_file = f.passwd;
+  sec.ca = f.ca;
+  sec.cert = f.server_cert;
+  sec.key = f.server_key;
+  sec.require_certificate = true;
+  LocalBroker broker("/usr/sbin/mosquitto", sec);
+  BrokerAddress good = broker.address();
+  add_credentials(good, "mimu", f.password_file, f.ca, f.client_cert, f.client_key);
+  EXPECT_EQ(good.password, "c0rrect horse");
+  {
+    BrokerAddress b = good;
+    b.password = "wrong";
+    try {
+      MqttClient c("bad-password", b, 3000ms);
+      ADD_FAILURE() << "a wrong password was accepted";
+    } catch (const MqttError& e) {
+      EXPECT_NE(std::string(e.what()).find(good.to_string()), std::string::npos) << e.what();
+    }
+    b = good;
+    b.tls_cert.clear();
+    b.tls_key.clear();
+    EXPECT_THROW(MqttClient("no-certificate", b, 2000ms), MqttError);
+    b = broker.address();  // plain TCP to the TLS listener
+    b.username = "mimu";
+    b.password = "c0rrect horse";
+    EXPECT_THROW(MqttClient("plain", b, 2000ms), MqttError);
+    b = good;
+    b.tls_key.clear();
+    EXPECT_THROW(MqttClient("half", b, 2000ms), MqttError);  // refused before connecting
+    EXPECT_THROW(add_credentials(b, "mimu", (f.dir / "none.txt").string(), "", "", ""), MqttError);
+  }
+
+  const auto csv_a = f.dir / "before.csv", csv_b = f.dir / "after.csv";
+  const auto collector_options = [&](const std::filesystem::path& csv) {
+    CollectorOptions co;
+    co.broker = good;
+    co.output_csv = csv.string();
+    co.max_wait = 300ms;
+    co.hubs = {"secure"};
+    return co;
+  };
+  auto before = std::make_unique<Collector>(collector_options(csv_a));
+  PublisherOptions po;
+  po.hub_id = "secure";
+  po.broker = good;
+  po.node_names = {"a", "b"};
+  po.max_backlog_messages = 100;  // of the ~360 batches of the outage, the rest are lost
+  StreamPublisher pub(po);
+  std::uint64_t k = 0;
+  const auto publish_for = [&](std::chrono::milliseconds d) {
+    const auto until = std::chrono::steady_clock::now() + d;
+    while (std::chrono::steady_clock::now() < until || k % po.frames_per_message != 0) {
+      EXPECT_NO_THROW(pub.publish(frame(k, static_cast<std::int64_t>(k) * 1000000, 2), 1000.0f));
+      ++k;
+      std::this_thread::sleep_for(1ms);
+    }
+  };
+  const auto frames_of = [](const Collector& c) {
+    std::uint64_t n = 0;
+    for (const auto& h : c.status().hubs) n += h.frames;
+    return n;
+  };
+  publish_for(500ms);
+  EXPECT_TRUE(pub.wait_acknowledged(5s));
+  const std::uint64_t k0 = k;
+  for (int i = 0; i < 200 && frames_of(*before) < k0; ++i) std::this_thread::sleep_for(20ms);
+  broker.kill_now();
+  before->stop();
+  const auto st_a = before->status();
+  ASSERT_EQ(st_a.hubs.size(), 1u);
+  EXPECT_EQ(st_a.hubs[0].frames, k0);
+  EXPECT_EQ(st_a.hubs[0].lost, 0u);
+  before.reset();
+  // The broker is away for 4.5 s: the publisher's retries (after 1, 3, 7 s)
+  // then reconnect only after the new collector has subscribed.
+  publish_for(4500ms);
+  broker.restart();
+  Collector after(collector_options(csv_b));
+  const auto until = std::chrono::steady_clock::now() + 40s;
+  while (std::chrono::steady_clock::now() < until &&
+         frames_of(after) + pub.frames_lost() + 10 * po.frames_per_message < k - k0)
+    publish_for(100ms);
+  EXPECT_TRUE(pub.wait_acknowledged(10s));
+  for (int i = 0; i < 200 && frames_of(after) + pub.frames_lost() < k - k0; ++i)
+    std::this_thread::sleep_for(20ms);
+  after.stop();
+  const auto st = after.status();
+  ASSERT_EQ(st.hubs.size(), 1u);
+  const auto& h = st.hubs[0];
+  EXPECT_GT(pub.frames_lost(), 0u) << "a backlog past max_backlog_messages is dropped";
+  EXPECT_GT(h.frames, 20u * po.frames_per_message) << "the publisher never sent again";
+  EXPECT_EQ(h.frames + pub.frames_lost(), k - k0) << "every frame merged or counted lost";
+  // The collector sees the loss as ticks missing after the outage began.
+  EXPECT_EQ((h.first_tick - k0) + h.lost, pub.frames_lost());
+  EXPECT_EQ(h.out_of_order, 0u);
+  EXPECT_EQ(h.last_tick, k - 1);
+  std::ifstream in(csv_b);
+  std::string line;
+  std::getline(in, line);
+  long long last_t = -1;
+  std::uint64_t rows = 0;
+  while (std::getline(in, line)) {
+    const long long t = std::stoll(line.substr(0, line.find(',')));
+    EXPECT_GE(t, last_t);
+    last_t = t;
+    ++rows;
+  }
+  EXPECT_EQ(rows, h.frames * 2);
+  std::filesystem::remove_all(f.dir);
 }

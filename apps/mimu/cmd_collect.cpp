@@ -32,6 +32,7 @@ extern "C" void on_signal(int) {
 
 struct CollectArgs {
   std::string broker;
+  std::string mqtt_user, mqtt_password_file, mqtt_ca, mqtt_cert, mqtt_key;
   std::vector<std::string> hubs;
   std::string output;
   double duration_s = 0;
@@ -116,6 +117,8 @@ void run_collect(const CollectArgs& a) {
   net::BrokerAddress broker;
   if (!a.broker.empty()) {
     broker = net::BrokerAddress::parse(a.broker);
+    net::add_credentials(broker, a.mqtt_user, a.mqtt_password_file, a.mqtt_ca, a.mqtt_cert,
+                         a.mqtt_key);
   } else if (a.bench_hubs > 0) {
     local = std::make_unique<net::LocalBroker>();
     broker = local->address();
@@ -243,6 +246,12 @@ void add_collect_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "collect", "Merge many hubs' orientation streams from an MQTT broker by time, and record");
   cmd->add_option("--broker", args->broker, "broker HOST:PORT (default 127.0.0.1:1883)");
+  cmd->add_option("--mqtt-user", args->mqtt_user, "Log in to the broker as this user");
+  cmd->add_option("--mqtt-password-file", args->mqtt_password_file,
+                  "The broker password: the first line of this file");
+  cmd->add_option("--mqtt-ca", args->mqtt_ca, "TLS to the broker: its CA certificate (PEM)");
+  cmd->add_option("--mqtt-cert", args->mqtt_cert, "TLS client certificate (PEM)");
+  cmd->add_option("--mqtt-key", args->mqtt_key, "TLS client key (PEM)");
   cmd->add_option("--hub", args->hubs, "hub id to subscribe to (repeatable; default: all)");
   cmd->add_option("-o,--output", args->output, "CSV of the merged stream (docs/mqtt.md)");
   cmd->add_option("--duration", args->duration_s, "stop after this many seconds (0: until Ctrl-C)")

@@ -62,6 +62,7 @@ struct HubArgs {
   std::vector<std::string> allow_hosts;
   int realtime = 0;
   std::string mqtt;  // broker HOST:PORT to publish orientations to
+  std::string mqtt_user, mqtt_password_file, mqtt_ca, mqtt_cert, mqtt_key;
   std::string hub_id = "hub";
   std::string sync_master;  // follow this hub's clock (over the broker)
   bool sync_serve = false;  // answer other hubs' clock-sync requests
@@ -193,7 +194,9 @@ int run_hub(const HubArgs& a) {
   const net::MqttFrameSink* mqtt_raw = nullptr;  // owned by mqtt_sink
   std::string publishing;
   if (!a.mqtt.empty()) {
-    const net::BrokerAddress broker = net::BrokerAddress::parse(a.mqtt);
+    net::BrokerAddress broker = net::BrokerAddress::parse(a.mqtt);
+    net::add_credentials(broker, a.mqtt_user, a.mqtt_password_file, a.mqtt_ca, a.mqtt_cert,
+                         a.mqtt_key);
     if (a.sync_serve)
       sync_master = std::make_unique<net::SyncMaster>(broker, a.hub_id, net::steady_clock_ns());
     if (!a.sync_master.empty()) {
@@ -308,6 +311,12 @@ void add_hub_command(CLI::App& app) {
   cmd->add_option("--record", a->record,
                   "Record every frame to this file from the start (.hdf5 or .csv)");
   cmd->add_option("--mqtt", a->mqtt, "Publish orientations to this MQTT broker (HOST:PORT)");
+  cmd->add_option("--mqtt-user", a->mqtt_user, "Log in to the broker as this user");
+  cmd->add_option("--mqtt-password-file", a->mqtt_password_file,
+                  "The broker password: the first line of this file");
+  cmd->add_option("--mqtt-ca", a->mqtt_ca, "TLS to the broker: its CA certificate (PEM)");
+  cmd->add_option("--mqtt-cert", a->mqtt_cert, "TLS client certificate (PEM)");
+  cmd->add_option("--mqtt-key", a->mqtt_key, "TLS client key (PEM)");
   cmd->add_option("--hub-id", a->hub_id, "This hub's id in the broker's topics")
       ->capture_default_str();
   cmd->add_option("--sync-master", a->sync_master,

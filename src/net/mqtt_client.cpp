@@ -9,8 +9,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <charconv>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -75,6 +77,24 @@ BrokerAddress BrokerAddress::parse(const std::string& text) {
   return b;
 }
 
+void add_credentials(BrokerAddress& b, const std::string& user, const std::string& password_file,
+                     const std::string& ca, const std::string& cert, const std::string& key) {
+  b.username = user;
+  if (!password_file.empty()) {
+    std::ifstream in(password_file);
+    if (!in)
+      throw MqttError(
+          fmt::format("MQTT password file {}: {}", password_file, std::strerror(errno)));
+    std::getline(in, b.password);
+    if (!b.password.empty() && b.password.back() == '\r') b.password.pop_back();
+    if (b.password.empty())
+      throw MqttError(fmt::format("MQTT password file {}: its first line is empty", password_file));
+  }
+  b.tls_ca = ca;
+  b.tls_cert = cert;
+  b.tls_key = key;
+}
+
 std::string BrokerAddress::to_string() const {
   return fmt::format("{}:{}", host, port);
 }
@@ -97,6 +117,12 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
   // After a broker outage the client thread reconnects by itself, waiting
   // 1 s, then doubling up to 16 s between attempts.
   mosquitto_reconnect_delay_set(mosq_, 1, 16, true);
+  try {
+    secure();
+  } catch (...) {
+    mosquitto_destroy(mosq_);
+    throw;
+  }
   int rc = mosquitto_connect_async(mosq_, broker_.host.c_str(), broker_.port, 30);
   if (rc == MOSQ_ERR_SUCCESS) rc = mosquitto_loop_start(mosq_);
   if (rc != MOSQ_ERR_SUCCESS) {
@@ -117,6 +143,39 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
                     connect_timeout.count(),
                     crc > 0 ? fmt::format(" ({})", mosquitto_connack_string(crc)) : std::string()));
   }
+}
+
+void MqttClient::secure() {
+  const BrokerAddress& b = broker_;
+  const auto fail = [&](const std::string& what) {
+    throw MqttError(fmt::format("MQTT broker {}: {}", b.to_string(), what));
+  };
+  if (!b.username.empty()) {
+    const int rc = mosquitto_username_pw_set(mosq_, b.username.c_str(),
+                                             b.password.empty() ? nullptr : b.password.c_str());
+    if (rc != MOSQ_ERR_SUCCESS) fail(fmt::format("username: {}", mosquitto_strerror(rc)));
+  } else if (!b.password.empty()) {
+    fail("a password without a username");
+  }
+  if (b.tls_ca.empty()) {
+    if (!b.tls_cert.empty() || !b.tls_key.empty())
+      fail("a client certificate needs TLS: give the CA file (--mqtt-ca) too");
+    return;
+  }
+  if (b.tls_cert.empty() != b.tls_key.empty())
+    fail("a client certificate and its key go together (--mqtt-cert and --mqtt-key)");
+  for (const std::string* f : {&b.tls_ca, &b.tls_cert, &b.tls_key}) {
+    if (f->empty()) continue;
+    std::ifstream probe(*f);
+    if (!probe) fail(fmt::format("cannot read {}: {}", *f, std::strerror(errno)));
+  }
+  const int rc = mosquitto_tls_set(mosq_, b.tls_ca.c_str(), nullptr,
+                                   b.tls_cert.empty() ? nullptr : b.tls_cert.c_str(),
+                                   b.tls_key.empty() ? nullptr : b.tls_key.c_str(), nullptr);
+  if (rc != MOSQ_ERR_SUCCESS)
+    fail(fmt::format("TLS set-up with CA {}{}: {}", b.tls_ca,
+                     b.tls_cert.empty() ? "" : fmt::format(", certificate {}", b.tls_cert),
+                     mosquitto_strerror(rc)));
 }
 
 MqttClient::~MqttClient() {
@@ -214,7 +273,7 @@ std::uint64_t MqttClient::acknowledged() const {
   return acknowledged_;
 }
 
-LocalBroker::LocalBroker(const std::string& executable) {
+LocalBroker::LocalBroker(const std::string& executable, const LocalBrokerSecurity& security) {
   if (!std::filesystem::exists(executable))
     throw MqttError(
         fmt::format("local broker: {} not found (Debian package mosquitto)", executable));
@@ -224,9 +283,17 @@ LocalBroker::LocalBroker(const std::string& executable) {
                      .string();
   {
     std::ofstream conf(config_path_);
-    conf << "listener " << port_ << " 127.0.0.1\nallow_anonymous true\npersistence false\n"
+    conf << "listener " << port_ << " 127.0.0.1\npersistence false\n"
          << "max_queued_messages 100000\nmax_inflight_messages 1000\nlog_dest none\n"
          << "set_tcp_nodelay true\n";
+    if (security.password_file.empty())
+      conf << "allow_anonymous true\n";
+    else
+      conf << "allow_anonymous false\npassword_file " << security.password_file << "\n";
+    if (!security.cert.empty())
+      conf << "cafile " << security.ca << "\ncertfile " << security.cert << "\nkeyfile "
+           << security.key << "\nrequire_certificate "
+           << (security.require_certificate ? "true" : "false") << "\n";
   }
   executable_ = executable;
   spawn();

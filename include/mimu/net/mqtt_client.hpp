@@ -22,6 +22,13 @@ namespace mimu::net {
 struct BrokerAddress {
   std::string host = "127.0.0.1";
   int port = 1883;
+  // Authentication at the broker (its password_file): empty username: none.
+  std::string username, password;
+  // TLS: with tls_ca (a PEM file of the certificate authority that signed
+  // the broker's certificate) the connection is encrypted and the broker's
+  // certificate checked against `host`; tls_cert and tls_key (PEM) are this
+  // client's own certificate, for brokers that require one.
+  std::string tls_ca, tls_cert, tls_key;
   /// "HOST:PORT", "HOST" (port 1883) or ":PORT"; an error names what is wrong.
   static BrokerAddress parse(const std::string& text);
   std::string to_string() const;
@@ -31,6 +38,13 @@ class MqttError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+/// The files and name of the commands' --mqtt-user, --mqtt-password-file,
+/// --mqtt-ca, --mqtt-cert and --mqtt-key options, put onto `b`. The password
+/// is read from a file (its first line): on a command line every local user
+/// would see it. Throws MqttError naming an unreadable or empty file.
+void add_credentials(BrokerAddress& b, const std::string& user, const std::string& password_file,
+                     const std::string& ca, const std::string& cert, const std::string& key);
 
 class MqttClient {
  public:
@@ -59,6 +73,7 @@ class MqttClient {
   const BrokerAddress& broker() const { return broker_; }
 
  private:
+  void secure();  // username, password and TLS from broker_, before connecting
   static void on_connect(mosquitto*, void* self, int rc);
   static void on_publish(mosquitto*, void* self, int mid);
   static void on_message(mosquitto*, void* self, const mosquitto_message* msg);
@@ -77,13 +92,26 @@ class MqttClient {
 
 /// A mosquitto broker started for tests and benchmarks on 127.0.0.1 and a
 /// free port, stopped (SIGTERM) on destruction.
+/// What a LocalBroker asks of its clients (empty: nothing).
+struct LocalBrokerSecurity {
+  std::string password_file;         // mosquitto_passwd's; anonymous clients are then refused
+  std::string ca, cert, key;         // PEM files: a TLS listener with this certificate
+  bool require_certificate = false;  // clients must present one signed by `ca`
+};
+
 class LocalBroker {
  public:
-  explicit LocalBroker(const std::string& executable = "/usr/sbin/mosquitto");
+  explicit LocalBroker(const std::string& executable = "/usr/sbin/mosquitto",
+                       const LocalBrokerSecurity& security = {});
   ~LocalBroker();
   LocalBroker(const LocalBroker&) = delete;
   LocalBroker& operator=(const LocalBroker&) = delete;
-  BrokerAddress address() const { return {"127.0.0.1", port_}; }
+  /// Its address; a secure broker's clients add their credentials and TLS files.
+  BrokerAddress address() const {
+    BrokerAddress a;
+    a.port = port_;
+    return a;
+  }
   /// Kills the broker (SIGKILL: an outage, not a shutdown) ...
   void kill_now();
   /// ... and starts it again on the same port.
