@@ -715,3 +715,32 @@ TEST(SecurityHub, CrashingAndHangingPluginsCostNoFrameAndNoShutdown) {
   for (const auto& [tick, n] : rows) EXPECT_EQ(n, 2) << "tick " << tick;
   fs::remove_all(dir);
 }
+
+// A wrong token in the binary protocol's hello is answered late, as over
+// HTTP, and counted; the right one is answered at once.
+TEST(SecurityHub, WrongTokensInTheProtocolAreThrottled) {
+  HubProcess hub("proto_token", {});
+  ASSERT_NE(hub.port, 0) << hub.err();
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    const int fd = connect_to(hub.port);
+    ASSERT_GE(fd, 0);
+    const auto t0 = std::chrono::steady_clock::now();
+    send_all(fd, hello("00000000000000000000000000000000"));
+    const auto msgs = messages(read_some(fd, 3s, 5));
+    const auto waited = std::chrono::steady_clock::now() - t0;
+    ::close(fd);
+    ASSERT_EQ(msgs.size(), 1u);
+    EXPECT_EQ(msgs[0].type, proto::MsgType::kError);
+    EXPECT_NE(msgs[0].payload.find("wrong token"), std::string::npos) << msgs[0].payload;
+    EXPECT_GE(waited, 240ms);
+  }
+  const int fd = connect_to(hub.port);
+  const auto t0 = std::chrono::steady_clock::now();
+  send_all(fd, hello(kToken));
+  std::string in = read_some(fd, 3s, 5);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 200ms);
+  const json s = request(fd, in, 1, "status");
+  ::close(fd);
+  EXPECT_EQ(s.value("server", json::object()).value("wrong_tokens", 0u), 3u) << s.dump();
+  expect_serving(hub);
+}
