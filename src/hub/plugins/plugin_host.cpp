@@ -135,6 +135,9 @@ struct PluginHost::Loaded {
     posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
     posix_spawn_file_actions_adddup2(&fa, 2, 1);  // a plugin's printf goes to the log
     posix_spawn_file_actions_adddup2(&fa, sv[1], 3);
+    // Nothing else of the hub's: a client socket the hub closes must not
+    // stay open in a plugin's process.
+    posix_spawn_file_actions_addclosefrom_np(&fa, 4);
     sigset_t none, defaults;
     sigemptyset(&none);
     sigemptyset(&defaults);
@@ -285,6 +288,7 @@ PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& confi
   p->spawn(host_exe_);
   // The process answers the load with the plugin's names or why it failed.
   const auto until = Clock::now() + limits.load_timeout;
+  bool alive = true;
   for (;;) {
     std::optional<wire::Message> m;
     try {
@@ -302,17 +306,18 @@ PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& confi
     if (m && m->type == wire::Type::kLoadFailed) throw std::runtime_error(m->body);
     if (m)
       throw std::runtime_error(fmt::format("plugin '{}': unexpected answer to its load", name));
+    if (!alive) {
+      p->close_socket();
+      throw std::runtime_error(fmt::format("plugin '{}': its process ended while loading ({})",
+                                           name, p->end_process(std::chrono::milliseconds(1000))));
+    }
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
     if (left.count() <= 0)
       throw std::runtime_error(
           fmt::format("plugin '{}': did not load within {} ms", name, limits.load_timeout.count()));
     pollfd pf{p->fd, POLLIN, 0};
     (void)::poll(&pf, 1, static_cast<int>(std::min<long long>(left.count(), 100)));
-    if (!p->receive() && p->in.empty()) {
-      p->close_socket();
-      throw std::runtime_error(fmt::format("plugin '{}': its process ended while loading ({})",
-                                           name, p->end_process(std::chrono::milliseconds(1000))));
-    }
+    alive = p->receive();
   }
   p->state = Loaded::State::kRunning;
   const std::lock_guard lock(mutex_);

@@ -25,8 +25,8 @@ enum class Type : std::uint8_t {
   kValues = 5,      // host -> hub: the frame's tick, its values or an error
 };
 
-constexpr std::size_t kMaxBody = 1 << 20;      // a message larger than this is malformed
-constexpr std::size_t kMaxNodes = 1024;        // per frame
+constexpr std::size_t kMaxBody = 2 << 20;      // a message larger than this is malformed
+constexpr std::size_t kMaxNodes = 4096;        // per frame
 constexpr std::size_t kMaxValues = 4096;       // per frame
 constexpr std::size_t kMaxText = 4096;         // a name, message, path or config
 constexpr std::size_t kMaxConfig = 64 * 1024;  // a plugin's JSON configuration
