@@ -108,6 +108,7 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
   mosquitto_connect_callback_set(mosq_, &MqttClient::on_connect);
   mosquitto_publish_callback_set(mosq_, &MqttClient::on_publish);
   mosquitto_message_callback_set(mosq_, &MqttClient::on_message);
+  mosquitto_disconnect_callback_set(mosq_, &MqttClient::on_disconnect);
   // A 1 kHz stream batched per 10 ms keeps ~100 QoS 1 messages per second in
   // flight per hub; libmosquitto's default window of 20 would throttle bursts.
   mosquitto_max_inflight_messages_set(mosq_, 1000);
@@ -143,6 +144,36 @@ MqttClient::MqttClient(std::string client_id, BrokerAddress broker,
                     connect_timeout.count(),
                     crc > 0 ? fmt::format(" ({})", mosquitto_connack_string(crc)) : std::string()));
   }
+  lock.unlock();
+  // libmosquitto's network thread ends for good when a TLS reconnect finds
+  // the broker down (eclipse-mosquitto/mosquitto issue 2825, 2.0.x): over
+  // TLS the client restarts it itself.
+  if (!broker_.tls_ca.empty()) supervisor_ = std::thread([this] { supervise(); });
+}
+
+void MqttClient::supervise() {
+  auto delay = std::chrono::seconds(1);
+  std::unique_lock lock(mutex_);
+  while (!stopping_) {
+    cv_.wait_for(lock, delay, [&] { return stopping_; });
+    if (stopping_) return;
+    if (connected_) {
+      delay = std::chrono::seconds(1);
+      continue;
+    }
+    lock.unlock();
+    mosquitto_loop_stop(mosq_, true);
+    (void)mosquitto_reconnect_async(mosq_);
+    (void)mosquitto_loop_start(mosq_);
+    lock.lock();
+    delay = std::min(delay * 2, std::chrono::seconds(16));
+  }
+}
+
+void MqttClient::on_disconnect(mosquitto*, void* self, int) {
+  auto* c = static_cast<MqttClient*>(self);
+  std::lock_guard lock(c->mutex_);
+  c->connected_ = false;
 }
 
 void MqttClient::secure() {
@@ -179,6 +210,12 @@ void MqttClient::secure() {
 }
 
 MqttClient::~MqttClient() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+  }
+  cv_.notify_all();
+  if (supervisor_.joinable()) supervisor_.join();
   mosquitto_disconnect(mosq_);
   mosquitto_loop_stop(mosq_, false);
   mosquitto_destroy(mosq_);

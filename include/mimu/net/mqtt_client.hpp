@@ -11,6 +11,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -73,8 +74,10 @@ class MqttClient {
   const BrokerAddress& broker() const { return broker_; }
 
  private:
-  void secure();  // username, password and TLS from broker_, before connecting
+  void secure();     // username, password and TLS from broker_, before connecting
+  void supervise();  // over TLS: restarts the network thread while disconnected
   static void on_connect(mosquitto*, void* self, int rc);
+  static void on_disconnect(mosquitto*, void* self, int rc);
   static void on_publish(mosquitto*, void* self, int mid);
   static void on_message(mosquitto*, void* self, const mosquitto_message* msg);
 
@@ -83,7 +86,8 @@ class MqttClient {
   mosquitto* mosq_ = nullptr;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
-  bool connected_ = false;
+  bool connected_ = false, stopping_ = false;
+  std::thread supervisor_;
   int connect_rc_ = -1;
   std::uint64_t published_ = 0, acknowledged_ = 0;
   std::vector<std::pair<std::string, int>> subscriptions_;
