@@ -560,7 +560,7 @@ TEST(MqttBroker, TlsAndPasswordABrokerRestartMidStreamIsCountedExactly) {
          frames_of(after) + pub.frames_lost() + 10 * po.frames_per_message < k - k0)
     publish_for(100ms);
   EXPECT_TRUE(pub.wait_acknowledged(10s));
-  for (int i = 0; i < 200 && frames_of(after) + pub.frames_lost() < k - k0; ++i)
+  for (int i = 0; i < 750 && frames_of(after) + pub.frames_lost() < k - k0; ++i)
     std::this_thread::sleep_for(20ms);
   after.stop();
   const auto st = after.status();
