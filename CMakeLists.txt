@@ -19,6 +19,7 @@ option(MIMU_BUILD_BENCH "Build the Google Benchmark suite (mimu bench)" ON)
 option(MIMU_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(MIMU_TSAN "Build with ThreadSanitizer (the hub's and net's threads; not with MIMU_SANITIZE)" OFF)
 option(MIMU_WERROR "Treat compiler warnings as errors" OFF)
+option(MIMU_PCH "Precompiled headers for the heavy third-party headers" ON)
 
 # Where the BROAD trials live (never copied into the repository).
 set(MIMU_BROAD_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/broad"
@@ -59,6 +60,21 @@ if(MIMU_TSAN)
   add_compile_options(-fsanitize=thread -g1)
   add_link_options(-fsanitize=thread)
 endif()
+
+# Precompiled headers: parsing Eigen, nlohmann/json and fmt is about two
+# thirds of a typical translation unit's compile time here (-ftime-report on
+# a test: 10 of 16 s in the parser), and every layer includes them.
+# mimu_use_pch(TARGET [header...]) gives TARGET a precompiled header of these
+# plus the extra headers; a target whose compile options differ from the
+# header's is compiled as before (GCC ignores a mismatched .gch).
+set(MIMU_PCH_HEADERS <algorithm> <array> <chrono> <cmath> <functional> <map> <memory>
+                     <optional> <string> <string_view> <vector> <Eigen/Dense>
+                     <nlohmann/json.hpp> <fmt/format.h>)
+function(mimu_use_pch target)
+  if(MIMU_PCH)
+    target_precompile_headers(${target} PRIVATE ${MIMU_PCH_HEADERS} ${ARGN})
+  endif()
+endfunction()
 
 add_subdirectory(src)
 add_subdirectory(apps/mimu)

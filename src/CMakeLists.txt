@@ -28,6 +28,11 @@ function(mimu_layer name)
   if(sources)
     add_library(${target} STATIC ${sources})
     target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:mimu_warnings> ${L_PRIVATE_DEPS})
+    # Not config: its sources are what clang-tidy reads (scripts/test.sh), and
+    # clang cannot read GCC's precompiled header.
+    if(NOT name STREQUAL "config")
+      mimu_use_pch(${target})
+    endif()
     set(scope PUBLIC)
   else()
     add_library(${target} INTERFACE)
@@ -82,7 +87,7 @@ mimu_layer(hub_acquisition FOLDERS hub/acquisition DEPS mimu_hub_devices mimu_si
            Threads::Threads)
 mimu_layer(hub_recording FOLDERS hub/recording DEPS mimu_hub_acquisition)
 mimu_layer(hub_plugins FOLDERS hub/plugins DEPS mimu_hub_acquisition ${CMAKE_DL_LIBS})
-mimu_layer(hub_server FOLDERS hub/server DEPS mimu_hub_recording mimu_hub_plugins
+mimu_layer(hub_server FOLDERS hub/server DEPS mimu_hub_recording mimu_hub_plugins mimu_body mimu_calib
            PRIVATE_DEPS Boost::headers)
 mimu_layer(hub FOLDERS hub DEPS mimu_hub_server)
 # Many hubs: MQTT streams, clock sync between hubs, merge by time.

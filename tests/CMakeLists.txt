@@ -73,6 +73,7 @@ add_executable(hub_record_child helpers/hub_record_child.cpp)
 target_include_directories(hub_record_child PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/helpers)
 target_link_libraries(hub_record_child PRIVATE mimu mimu_warnings)
 add_dependencies(hub_recorder_test hub_record_child mimu_cli)
+add_dependencies(hub_live_test mimu_cli)
 target_compile_definitions(hub_recorder_test PRIVATE
   MIMU_RECORD_CHILD="$<TARGET_FILE:hub_record_child>")
 

@@ -9,6 +9,7 @@ endif()
 target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_BROAD_DIR="${MIMU_BROAD_DIR}"
                                            MIMU_VERSION="${PROJECT_VERSION}")
 install(TARGETS mimu_cli RUNTIME DESTINATION bin)
+mimu_use_pch(mimu_cli <CLI/CLI.hpp>)
 target_compile_definitions(mimu_cli PRIVATE MIMU_BODY_MODEL_DIR="${PROJECT_SOURCE_DIR}/config/body")
 # The hub loads plugins only from configured folders; by default the one the
 # build puts its own plugins in (plugins/CMakeLists.txt).

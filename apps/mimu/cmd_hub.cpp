@@ -50,6 +50,7 @@ struct HubArgs {
   std::string record;
   std::string record_dir = ".";
   std::string web_dir;
+  std::string body_model;
   double duration = 0;
   double speed = 1;
   bool loop = false;
@@ -174,6 +175,12 @@ int run_hub(const HubArgs& a) {
   if (!a.token_file.empty()) o.token = hub::read_token_file(a.token_file);
   o.record_dir = a.record_dir;
   o.record_file = a.record;
+  // Without --body-model: the simulated suit runs the lower-body model its
+  // node names come from; a real chain runs none until one is named.
+  if (a.body_model.empty() && o.source == "sim" && o.sim.nodes >= 7)
+    o.body_model = MIMU_BODY_MODEL_DIR "/lower_body.json";
+  else if (a.body_model != "none")
+    o.body_model = a.body_model;
   for (const auto& d : a.plugin_dirs) o.plugin_dirs.emplace_back(d);
   // Without --plugin-dir: the build's own plugins (tremor, cadence, joint_angles).
   if (a.plugin_dirs.empty() && std::filesystem::is_directory(MIMU_DEFAULT_PLUGIN_DIR))
@@ -315,6 +322,9 @@ void add_hub_command(CLI::App& app) {
   cmd->add_flag("--sync-serve", a->sync_serve, "Be a clock master for other hubs");
   cmd->add_option("--record-dir", a->record_dir, "Folder for recordings clients start")
       ->capture_default_str();
+  cmd->add_option("--body-model", a->body_model,
+                  "Run this body model live (docs/body.md; 'none': no body; default: "
+                  "config/body/lower_body.json with the simulated suit)");
   cmd->add_option("--web-dir", a->web_dir,
                   "Serve static files from this folder under / (default: the build's web page)");
   cmd->add_option("--duration", a->duration, "Stop after S seconds (0: until SIGINT/SIGTERM)");

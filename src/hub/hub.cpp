@@ -40,6 +40,17 @@ Hub::Hub(HubOptions opt) : opt_(std::move(opt)) {
   co.record_dir = opt_.record_dir;
   co.sink_factory = opt_.sink_factory;
   control_ = std::make_unique<HubControl>(*pipeline_, plugins_, co);
+  if (!opt_.body_model.empty()) {
+    auto body = std::make_shared<LiveBody>(body::read_body_model(opt_.body_model.string()),
+                                           pipeline_->nodes());
+    if (sim_) body->set_cue([sim = sim_](const std::string& cue) { sim->cue_subject(cue); });
+    control_->set_live_body(std::move(body));
+  }
+  auto magcal = std::make_shared<LiveMagCalibration>(*pipeline_, opt_.record_dir);
+  if (sim_)
+    magcal->set_cue(
+        [sim = sim_](std::size_t node, const std::string& cue) { sim->cue_node(node, cue); });
+  control_->set_mag_calibration(std::move(magcal));
   server_ = std::make_unique<Server>(*control_, *pipeline_, opt_.server);
 }
 

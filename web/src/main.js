@@ -28,6 +28,13 @@ const state = {
   // The quaternions applied to the 3D objects, [w,x,y,z] sensor to ENU.
   nodeQuats: () => objects.map((o) => [o.quaternion.w, o.quaternion.x, o.quaternion.y, o.quaternion.z]),
   webgl: false,
+  // The live body (GET /api/body): its model, and the joint angles of the
+  // last frame the page drew, {tick, angles: [[3 deg] per joint]}.
+  bodyModel: null,
+  body: null,
+  // Each plot's title and y-axis label, as given to uPlot.
+  plotAxes: () => [...plots, ...anglePlots].map((p) => ({ title: p.title, y: p.ylabel })),
+  snapshotDone: false,
 };
 window.mimu = state;
 
@@ -78,6 +85,21 @@ $('record').onclick = () => {
 };
 $('rate').onchange = () => act('rate', () => api('PUT', '/api/config', { rate: Number($('rate').value) }));
 $('filter').onchange = () => act('filter', () => api('PUT', '/api/config', { filter: $('filter').value }));
+$('bodycal').onclick = () => act('body calibration', () => api('POST', '/api/body/calibrate', { static_s: 3, functional_s: 6 }));
+// Magnetometer calibration of the selected node: the first press starts the
+// sweep, the second fits it; the hub applies it only when the gate passes.
+$('magcal').onclick = () => {
+  const m = state.status?.mag_calibration;
+  if (m?.phase === 'sweeping') act('magnetometer fit', () => api('POST', '/api/mag/calibrate', { action: 'stop' }));
+  else act('magnetometer sweep', () => api('POST', '/api/mag/calibrate', { action: 'start', node: selected }));
+};
+$('headreset').onclick = () => act('heading reset', () => api('POST', '/api/body/heading_reset', {}));
+
+// ?snapshot=N: the page stops its event stream and its timers after N
+// frames, so that a headless `chromium --screenshot` sees a page that has
+// finished loading (docs/web.md).
+const SNAPSHOT = Math.max(0, Math.floor(Number(new URLSearchParams(location.search).get('snapshot')) || 0));
+const timers = [];
 
 // ---- 3D view ------------------------------------------------------------
 // The hub's quaternion rotates the sensor frame into ENU (x east, y north,
@@ -171,6 +193,10 @@ function resize() {
   camera.updateProjectionMatrix();
   renderer?.setSize(w, h);
   labels.setSize(w, h);
+  const bw = bodyView.clientWidth, bh = bodyView.clientHeight;
+  bodyCamera.aspect = bw / Math.max(bh, 1);
+  bodyCamera.updateProjectionMatrix();
+  bodyRenderer?.setSize(bw, bh);
 }
 window.addEventListener('resize', resize);
 
@@ -179,6 +205,8 @@ function render() {
   controls?.update();
   renderer?.render(scene, camera);
   labels.render(scene, camera);
+  bodyControls?.update();
+  bodyRenderer?.render(bodyScene, bodyCamera);
 }
 
 // ---- node list and plots --------------------------------------------------
@@ -191,34 +219,34 @@ function clearHistory() {
   for (const k of ['q', 'gyr', 'acc', 'mag', 'flags']) for (const a of hist[k]) a.length = 0;
 }
 
-function makePlot(title, series, data, opts = {}) {
+function makePlot(title, series, data, opts = {}, into = plots, parent = $('plots')) {
   const div = document.createElement('div');
   div.className = 'plot';
   div.dataset.testid = 'plot';
-  $('plots').appendChild(div);
+  parent.appendChild(div);
   const width = Math.max(360, div.clientWidth - 12);
   const u = new uPlot({
     title, width, height: opts.height || 170,
     scales: { x: { time: false }, ...(opts.scales || {}) },
     axes: [
       { stroke: '#8a96a6', grid: { stroke: '#262e3a' }, label: 's' },
-      { stroke: '#8a96a6', grid: { stroke: '#262e3a' }, size: 50, ...(opts.yaxis || {}) },
+      { stroke: '#8a96a6', grid: { stroke: '#262e3a' }, size: 56, label: opts.ylabel, labelSize: 22, ...(opts.yaxis || {}) },
     ],
     series: [{ label: 't' }, ...series],
     legend: { live: false, show: opts.legend !== false },
   }, data, div);
-  plots.push({ u, data, div });
+  into.push({ u, data, div, title, ylabel: opts.ylabel });
 }
 
 function buildPlots() {
   $('plots').innerHTML = '';
   plots = [];
   const s = (labels) => labels.map((label, i) => ({ label, stroke: ['#ff6b6b', '#3ecf8e', '#4fb3ff', '#ffd166'][i], width: 1.5 }));
-  makePlot('orientation (quaternion, sensor→ENU)', s(['w', 'x', 'y', 'z']), () => [hist.t, ...hist.q], { scales: { y: { range: [-1, 1] } } });
+  makePlot('orientation (quaternion, sensor→ENU)', s(['w', 'x', 'y', 'z']), () => [hist.t, ...hist.q], { scales: { y: { range: [-1, 1] } }, ylabel: 'component (unit quaternion)' });
   if (hasImu) {
-    makePlot('gyroscope (rad/s)', s(['x', 'y', 'z']), () => [hist.t, ...hist.gyr]);
-    makePlot('accelerometer (m/s²)', s(['x', 'y', 'z']), () => [hist.t, ...hist.acc]);
-    makePlot('magnetometer (µT)', s(['x', 'y', 'z']), () => [hist.t, ...hist.mag]);
+    makePlot('gyroscope (rad/s)', s(['x', 'y', 'z']), () => [hist.t, ...hist.gyr], { ylabel: 'angular rate (rad/s)' });
+    makePlot('accelerometer (m/s²)', s(['x', 'y', 'z']), () => [hist.t, ...hist.acc], { ylabel: 'specific force (m/s²)' });
+    makePlot('magnetometer (µT)', s(['x', 'y', 'z']), () => [hist.t, ...hist.mag], { ylabel: 'magnetic field (µT)' });
   }
   if (hasFlags) {
     // One row per flag: a bar at row k while flag k is set, nothing while clear.
@@ -230,6 +258,118 @@ function buildPlots() {
       yaxis: { splits: () => FLAG_NAMES.map((_, k) => k), values: (_, v) => v.map((k) => FLAG_NAMES[k] ?? ''), size: 115 },
     });
   }
+}
+
+// ---- the body -------------------------------------------------------------
+// A stick figure in its own view: one cylinder from each segment's joint to
+// each of its ends (its children's joints, or a leaf's end), and a ball at
+// every joint, placed each frame at the positions the hub computed (ENU, m,
+// the root at its standing height). Right side orange, left blue.
+const bodyView = $('bodyview');
+const bodyScene = new THREE.Scene();
+bodyScene.background = new THREE.Color(0x1a2029);
+const bodyCamera = new THREE.PerspectiveCamera(35, 1, 0.05, 50);
+bodyCamera.position.set(2.2, 1.2, 2.6);
+let bodyRenderer = null, bodyControls = null;
+try {
+  bodyRenderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+  bodyRenderer.setPixelRatio(window.devicePixelRatio);
+  bodyView.appendChild(bodyRenderer.domElement);
+  bodyRenderer.domElement.dataset.testid = 'canvasbody';
+  bodyControls = new OrbitControls(bodyCamera, bodyRenderer.domElement);
+  bodyControls.target.set(0, 0.5, 0);
+} catch (e) {
+  bodyView.textContent = `no WebGL: ${e.message}`;
+}
+bodyScene.add(new THREE.HemisphereLight(0xdde8ff, 0x202830, 2.4));
+const bodySun = new THREE.DirectionalLight(0xffffff, 1.4);
+bodySun.position.set(2, 4, 3);
+bodyScene.add(bodySun);
+const bodyGrid = new THREE.GridHelper(3, 12, 0x3a4656, 0x252d38);
+bodyScene.add(bodyGrid);
+const bodyEnu = new THREE.Group();
+bodyEnu.rotation.x = -Math.PI / 2; // ENU -> three.js y-up, as the node view
+bodyScene.add(bodyEnu);
+const bones = [], balls = [];
+const UP = new THREE.Vector3(0, 1, 0);
+
+function buildBody(model) {
+  for (const o of [...bones, ...balls]) bodyEnu.remove(o);
+  bones.length = 0;
+  balls.length = 0;
+  $('bodysec').hidden = !model;
+  if (!model) return;
+  document.querySelector('[data-testid=body-model]').textContent = model.model;
+  const side = (name) => (/_r$/.test(name) ? 0xff8c42 : /_l$/.test(name) ? 0x4fb3ff : 0xdfe6ee);
+  model.segments.forEach((seg) => {
+    const mat = new THREE.MeshStandardMaterial({ color: side(seg.name), roughness: 0.6 });
+    const ball = new THREE.Mesh(new THREE.SphereGeometry(0.035, 16, 12), new THREE.MeshStandardMaterial({ color: 0xffffff }));
+    bodyEnu.add(ball);
+    balls.push(ball);
+    // Up to one bone per child; created as the first frame says how many.
+    bones.push({ seg: seg.name, mat, meshes: [] });
+  });
+  buildAnglePlots(model);
+}
+
+function placeBody(b) {
+  b.segments.forEach((s, i) => {
+    balls[i]?.position.set(...s.p);
+    const bone = bones[i];
+    if (!bone) return;
+    while (bone.meshes.length < s.ends.length) {
+      const m = new THREE.Mesh(new THREE.CylinderGeometry(0.025, 0.025, 1, 12), bone.mat);
+      bodyEnu.add(m);
+      bone.meshes.push(m);
+    }
+    s.ends.forEach((e, k) => {
+      const a = new THREE.Vector3(...s.p), d = new THREE.Vector3(...e).sub(a);
+      const len = Math.max(d.length(), 1e-6);
+      const m = bone.meshes[k];
+      m.position.copy(a).addScaledVector(d, 0.5);
+      m.quaternion.setFromUnitVectors(UP, d.divideScalar(len));
+      m.scale.set(1, len, 1);
+    });
+  });
+}
+
+// Joint angles: one plot per angle of the joint coordinate system (flexion,
+// ab/adduction, axial rotation), one line per joint, last 10 s.
+let anglePlots = [];
+const bhist = { t: [], a: [] };
+function buildAnglePlots(model) {
+  $('angleplots').innerHTML = '';
+  anglePlots = [];
+  bhist.t.length = 0;
+  bhist.a = [0, 1, 2].map(() => model.joints.map(() => []));
+  const what = ['flexion / extension', 'ab- / adduction', 'axial rotation'];
+  for (let k = 0; k < 3; k++) {
+    const series = model.joints.map((j, i) => ({ label: `${j.name} ${j.channels[k]}`, stroke: COLORS[i % COLORS.length], width: 1.5 }));
+    makePlot(`joint angles: ${what[k]}`, series, () => [bhist.t, ...bhist.a[k]], { ylabel: 'angle (°)', height: 140 }, anglePlots, $('angleplots'));
+  }
+}
+
+function onBody(b, t) {
+  state.body = { tick: b.tick, angles: b.angles };
+  placeBody(b);
+  bhist.t.push(t);
+  for (let k = 0; k < 3; k++) b.angles.forEach((a, j) => bhist.a[k][j]?.push(a[k]));
+  while (bhist.t.length && bhist.t[0] < t - WINDOW_S) {
+    bhist.t.shift();
+    for (const ch of bhist.a) for (const a of ch) if (a.length > bhist.t.length) a.shift();
+  }
+}
+
+function bodyStep(b) {
+  if (!b) return '–';
+  const steps = {
+    still: 'stand still in the N-pose…',
+    moving: 'now walk, bend the knees and ankles…',
+    solving: 'solving the calibration…',
+  };
+  const pct = ` (${Math.round(100 * (b.progress || 0))} %)`;
+  if (steps[b.phase]) return steps[b.phase] + pct;
+  return b.error ? `calibration failed: ${b.error}` : `${b.source}${b.source === 'calibrated' ? ` (${b.method})` : ''}`;
 }
 
 function renderNodeList() {
@@ -277,6 +417,7 @@ function onFrame(f) {
   }
   if (t0 === null) t0 = f.time_ns;
   const t = (f.time_ns - t0) / 1e9;
+  if (f.body && state.bodyModel) onBody(f.body, t);
   hist.t.push(t);
   const q = f.nodes[selected] || [1, 0, 0, 0];
   q.forEach((v, k) => hist.q[k].push(v));
@@ -299,16 +440,27 @@ function onFrame(f) {
   plotsDirty = true;
 }
 
-setInterval(() => {
+function redraw() {
   if (!plotsDirty) return;
   plotsDirty = false;
-  for (const p of plots) p.u.setData(p.data(), true);
-}, 100);
+  for (const p of [...plots, ...anglePlots]) p.u.setData(p.data(), true);
+}
+timers.push(setInterval(redraw, 100));
 
 function connect() {
   const es = new EventSource('/api/stream?hz=25');
   es.onopen = () => setConn(true);
-  es.onmessage = (ev) => onFrame(JSON.parse(ev.data));
+  es.onmessage = (ev) => {
+    if (state.snapshotDone) return;
+    onFrame(JSON.parse(ev.data));
+    if (SNAPSHOT && state.frames >= SNAPSHOT) {
+      // Snapshot: the last frame drawn, then nothing more to load or run.
+      es.close();
+      for (const id of timers) clearInterval(id);
+      redraw();
+      pollStatus().finally(() => { state.snapshotDone = true; });
+    }
+  };
   es.onerror = () => setConn(false); // EventSource reconnects by itself
 }
 
@@ -340,6 +492,17 @@ async function pollStatus() {
     set('ticks', s.ticks.toLocaleString('en'));
     set('drops', `${s.server.frames_dropped} frames, ${lost} samples`);
     set('clients', String(s.server.clients));
+    set('body', bodyStep(s.body));
+    const m = s.mag_calibration;
+    const name = (i) => state.nodes[i]?.name ?? `node ${i}`;
+    let mtext = '–';
+    if (m?.phase === 'sweeping') mtext = `${name(m.node)}: sweeping, ${Math.round(100 * m.coverage)} % of the sphere, ${m.seconds.toFixed(0)} s`;
+    else if (m?.phase === 'fitting') mtext = `${name(m.node)}: fitting…`;
+    else if (m?.last) mtext = `${name(m.last.node)}: ${m.last.applied ? 'applied' : `refused (${m.last.error || (m.last.checks_failed || []).join('; ')})`}`;
+    set('magcal', mtext);
+    $('magstate').textContent = m?.phase === 'sweeping' ? mtext : '';
+    $('magcal').textContent = m?.phase === 'sweeping' ? 'Stop sweep and fit' : 'Calibrate magnetometer';
+    $('bodystep').textContent = s.body ? bodyStep(s.body) : '';
     const r = s.recording || {};
     set('recording', r.active ? `${r.file ?? 'on'}${r.frames !== undefined ? ` (${r.frames})` : ''}` : 'off');
     $('record').textContent = r.active ? 'Stop recording' : 'Record';
@@ -360,8 +523,12 @@ async function init() {
   buildNodes(j.nodes);
   $('node').innerHTML = j.nodes.map((n, i) => `<option value="${i}">${n.name}</option>`).join('');
   buildPlots();
+  const b = await api('GET', '/api/body').catch(() => null); // a hub without a body model says so
+  state.bodyModel = b;
+  buildBody(b);
+  resize();
   await pollStatus();
-  setInterval(pollStatus, 1000);
+  timers.push(setInterval(pollStatus, 1000));
   connect();
 }
 init().catch((e) => say(`init: ${e.message}`));

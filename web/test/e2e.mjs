@@ -60,10 +60,10 @@ const cleanup = async () => {
   rmSync(work, { recursive: true, force: true });
 };
 const watchdog = setTimeout(async () => {
-  console.error('FAIL: the test took longer than 80 s');
+  console.error('FAIL: the test took longer than 150 s');
   await cleanup();
   process.exit(1);
-}, 80000);
+}, 150000);
 
 function getJson(port, path, method = 'GET', token) {
   return new Promise((res, rej) => {
@@ -139,6 +139,12 @@ try {
   const token = await until('the token', async () => /token: (\S+)/.exec(hubOut)?.[1], 5000);
   console.log(`hub on port ${port}`);
   const stream = hubStream(port);
+  // The test's own stream is one client of the hub; the page will be another.
+  const clientsBefore = await until('the test\'s stream to count', async () => {
+    const c = (await getJson(port, '/api/status')).server.clients;
+    return c >= 1 && c;
+  }, 5000).catch(() => 0);
+  check('the test\'s stream counts as a client', clientsBefore === 1, `${clientsBefore}`);
 
   // A fresh profile per run (launchPersistentContext passes it as --user-data-dir).
   browser = await chromium.launchPersistentContext(join(work, 'chromium-profile'), {
@@ -166,6 +172,18 @@ try {
   await until('the status', () => page.evaluate(() => document.querySelector('[data-testid=status-nodes]').textContent === '7 / 7'), 5000)
     .then(() => check('status shows 7 / 7 nodes', true), (e) => check('status shows 7 / 7 nodes', false, e.message));
   check('7 nodes in the list', (await page.locator('[data-testid=node-item]').count()) === 7);
+  // The page's own stream is counted: the hub says 2 clients and the page shows it.
+  await until('the page to count itself', () => page.evaluate(() => document.querySelector('[data-testid=status-clients]').textContent === '2'), 5000)
+    .then(() => check('status counts the page as a client (2)', true), (e) => check('status counts the page as a client (2)', false, e.message));
+  check('the hub counts 2 clients', (await getJson(port, '/api/status')).server.clients === 2);
+  // Labels: the rate and filter menus, and every plot's y axis with its unit.
+  const menuLabels = await page.evaluate(() => ['rate', 'filter'].map((id) => document.querySelector(`label[for=${id}]`)?.textContent));
+  check('the rate and filter menus are labelled', menuLabels[0] === 'node rate' && menuLabels[1] === 'filter', menuLabels.join(', '));
+  const axes = await page.evaluate(() => window.mimu.plotAxes());
+  const yOf = (re) => axes.find((a) => re.test(a.title))?.y || '';
+  check('gyroscope plot: y axis in rad/s', /\(rad\/s\)$/.test(yOf(/^gyroscope/)), yOf(/^gyroscope/));
+  check('accelerometer plot: y axis in m/s²', /\(m\/s²\)$/.test(yOf(/^accelerometer/)), yOf(/^accelerometer/));
+  check('every plot has a y-axis label', axes.length >= 7 && axes.every((a) => a.y), axes.map((a) => a.y).join(' | '));
 
   // The page's quaternions match the hub's stream at the same tick.
   let worst = 0, compared = 0;
@@ -192,6 +210,65 @@ try {
   check('3D canvas is not blank', colours > 50, `${colours} distinct colours`);
   check('plots drawn', (await page.locator('[data-testid=plot] canvas').count()) >= 1);
   await screenshot(page, 'web-running.png');
+
+  // The body: the page draws the figure and calibrates it against the running
+  // (simulated) suit: stand still, then walk; then its joint angles are the
+  // hub's for the same tick.
+  const model = await page.evaluate(() => window.mimu.bodyModel);
+  check('the page has the hub\'s body model', model?.model === 'lower_body' && model.joints.length === 6,
+    model ? `${model.model}, ${model.joints.map((j) => j.name).join(' ')}` : 'none');
+  await until('body frames', () => page.evaluate(() => window.mimu.body?.angles?.length === 6), 5000)
+    .then(() => check('the page receives joint angles', true), (e) => check('the page receives joint angles', false, e.message));
+  const bodyColours = await page.evaluate(() => {
+    const src = document.querySelector('[data-testid=canvasbody]');
+    if (!src) return 0;
+    const c = document.createElement('canvas');
+    c.width = 120; c.height = 140;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0, c.width, c.height);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    const seen = new Set();
+    for (let i = 0; i < d.length; i += 4) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+    return seen.size;
+  });
+  check('the body view is drawn', bodyColours > 20, `${bodyColours} distinct colours`);
+  const calsBefore = (await getJson(port, '/api/body')).calibration.calibrations;
+  await page.click('[data-testid=btn-body-calibrate]');
+  await until('the still phase', () => page.evaluate(() => /stand still/.test(document.querySelector('[data-testid=body-step]').textContent)), 5000)
+    .then(() => check('the page asks to stand still', true), (e) => check('the page asks to stand still', false, e.message));
+  await until('the moving phase', () => page.evaluate(() => /walk/.test(document.querySelector('[data-testid=body-step]').textContent)), 10000)
+    .then(() => check('then to walk', true), (e) => check('then to walk', false, e.message));
+  const cal = await until('the calibration', async () => {
+    const b = (await getJson(port, '/api/body')).calibration;
+    return b.phase === 'idle' && (b.calibrations > calsBefore || b.error) && b;
+  }, 60000).catch((e) => ({ error: e.message }));
+  check('calibrated from the page', cal.source === 'calibrated' && cal.calibrations === calsBefore + 1 && !cal.error,
+    `${cal.source} ${cal.method ?? ''} ${cal.error ?? ''}`);
+  await until('the page to show it', () => page.evaluate(() => /^calibrated/.test(document.querySelector('[data-testid=status-body]').textContent)), 5000)
+    .then(() => check('the page shows the calibration', true), (e) => check('the page shows the calibration', false, e.message));
+  {
+    let worstDeg = 0, same = 0;
+    for (let k = 0; k < 10; k++) {
+      const b = await page.evaluate(() => window.mimu.body);
+      const ref = await until(`tick ${b.tick} in the hub's stream`, async () => stream.frames.get(b.tick), 3000).catch(() => null);
+      if (ref?.body) {
+        same++;
+        b.angles.forEach((a, j) => a.forEach((v, c) => { worstDeg = Math.max(worstDeg, Math.abs(v - ref.body.angles[j][c])); }));
+      }
+      await sleep(150);
+    }
+    check('the page\'s joint angles are the hub\'s of the same tick (10 samples, 6 joints × 3)', same >= 8 && worstDeg < 1e-6,
+      `${same} compared, largest difference ${worstDeg.toExponential(2)}°`);
+    const knee = await page.evaluate(() => {
+      const i = window.mimu.bodyModel.joints.findIndex((j) => j.name === 'knee_r');
+      return i;
+    });
+    const flex = [...stream.frames.values()].filter((f) => f.body).slice(-100).map((f) => f.body.angles[knee][0]);
+    check('walking bends the right knee (flexion range > 20°)', Math.max(...flex) - Math.min(...flex) > 20,
+      `${Math.min(...flex).toFixed(1)}° to ${Math.max(...flex).toFixed(1)}°`);
+  }
+  await sleep(1500);
+  await screenshot(page, 'web-body.png');
 
   // Stop from the page.
   await page.click('[data-testid=btn-stop]');

@@ -33,6 +33,8 @@ struct HubOptions {
   /// passes the PluginHost here (hub_glue.hpp).
   std::function<std::shared_ptr<PluginService>(const HubOptions&)> plugin_service;
   SinkFactory sink_factory = csv_sink_factory();
+  /// A body model (docs/body.md) run live on the nodes (empty: none).
+  std::filesystem::path body_model;
 };
 
 class Hub {

@@ -10,7 +10,7 @@
 
 namespace mimu::hub {
 
-SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz) {
+SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz), seed_(opt.seed) {
   if (opt.nodes < 1) throw std::invalid_argument("sim chain: nodes must be at least 1");
   if (!(opt.loop_s >= 1.0)) throw std::invalid_argument("sim chain: loop_s must be at least 1 s");
   if (!supports_rate(opt.rate_hz))
@@ -61,6 +61,47 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz) 
     state_.push_back(st);
   }
   loop_from_ = static_cast<std::size_t>(loop_from_s * kBaseRateHz);
+  rest_to_ = static_cast<std::size_t>(std::min(c.gait.initial_rest_s, loop_from_s) * kBaseRateHz);
+}
+
+void SimChainSource::cue_node(std::size_t node, const std::string& cue) {
+  if (node >= state_.size()) throw std::out_of_range("sim chain: no node " + std::to_string(node));
+  if (cue != "sweep" && cue != "stop") return;
+  bool need = false;
+  {
+    std::lock_guard lock(fault_mutex_);
+    need = cue == "sweep" && sweep_.gyr.empty();
+  }
+  Segment sweep;
+  if (need) {
+    // Error-free readings (only noise): the node's own S and b are put on
+    // them as it plays, so the sweep is seen through the node's sensor.
+    sim::ScenarioConfig c = sim::default_config("magsweep");
+    c.nodes = 1;
+    c.duration_s = 60.0;
+    c.rate_hz = kBaseRateHz;
+    c.seed = seed_ + 1000;
+    c.calibrated = true;
+    const sim::Scenario sc = sim::build_scenario(c);
+    sim::NodeOutput out = sim::simulate_node(sc, 0, sim::sim_options(c));
+    sweep.gyr = std::move(out.gyr);
+    sweep.acc = std::move(out.acc);
+    sweep.mag = std::move(out.mag);
+    sweep.quat = std::move(out.quat);
+  }
+  std::lock_guard lock(fault_mutex_);
+  if (need && sweep_.gyr.empty()) sweep_ = std::move(sweep);
+  state_[node].sweeping = cue == "sweep";
+  state_[node].sweep_index = 0;
+}
+
+void SimChainSource::cue_subject(const std::string& cue) {
+  if (cue != "stand" && cue != "move") return;
+  std::lock_guard lock(fault_mutex_);
+  standing_ = cue == "stand" && rest_to_ > 1;
+  // Standing starts at the rest's beginning; walking on starts where the
+  // rest ends, so that the motion ramps up from the pose as on a session.
+  for (NodeState& st : state_) st.position = cue == "stand" ? 0.0 : static_cast<double>(rest_to_);
 }
 
 bool SimChainSource::supports_rate(double hz) const {
@@ -107,7 +148,9 @@ bool SimChainSource::read_tick(std::uint64_t, std::vector<RawNodeSample>& out) {
     const auto k = static_cast<std::size_t>(st.position);
     st.last_index = k;
     st.position += step;
-    if (st.position >= static_cast<double>(loop_samples_))
+    if (standing_ && st.position >= static_cast<double>(rest_to_))
+      st.position = std::fmod(st.position, static_cast<double>(rest_to_));
+    else if (st.position >= static_cast<double>(loop_samples_))
       st.position = static_cast<double>(loop_from_) +
                     std::fmod(st.position - static_cast<double>(loop_samples_),
                               static_cast<double>(loop_samples_ - loop_from_));
@@ -124,6 +167,16 @@ bool SimChainSource::read_tick(std::uint64_t, std::vector<RawNodeSample>& out) {
     r.has_mag = !std::isnan(seg.mag[k].x());
     r.mag = r.has_mag ? seg.mag[k] : Eigen::Vector3d::Zero();
     r.status = NodeStatus::kOk;
+    if (st.sweeping && !sweep_.gyr.empty()) {
+      const std::size_t j = st.sweep_index % sweep_.gyr.size();
+      st.sweep_index += static_cast<std::size_t>(std::llround(step));
+      const sensor::NodeCalibration& c = seg.calibration;
+      r.gyr = c.gyr.scale_misalignment() * sweep_.gyr[j] + c.gyr.bias();
+      r.acc = c.acc.scale_misalignment() * sweep_.acc[j] + c.acc.bias();
+      r.has_mag = !std::isnan(sweep_.mag[j].x());
+      r.mag = r.has_mag ? Eigen::Vector3d(c.mag.scale_misalignment() * sweep_.mag[j] + c.mag.bias())
+                        : Eigen::Vector3d::Zero();
+    }
     if (st.fault_ticks > 0) {
       --st.fault_ticks;
       r.status = st.fault;

@@ -124,7 +124,10 @@ class HttpSession : public FrameConsumer,
       std::lock_guard lock(mu_);
       shut_ = true;
     }
-    if (streaming_) srv_.pipeline.remove_consumer(this);
+    if (streaming_) {
+      srv_.pipeline.remove_consumer(this);
+      --srv_.clients;  // a page watching the stream is a client too
+    }
     boost::system::error_code ec;
     timer_.cancel();
     if (throttle_) throttle_->cancel();
@@ -316,6 +319,13 @@ class HttpSession : public FrameConsumer,
       return reply(control("record_start", body, auth));
     if (method == http::verb::post && path == "/api/record/stop")
       return reply(control("record_stop", {}, auth));
+    if (method == http::verb::get && path == "/api/body") return reply(control("body", {}, auth));
+    if (method == http::verb::post && path == "/api/body/calibrate")
+      return reply(control("body_calibrate", body, auth));
+    if (method == http::verb::post && path == "/api/body/heading_reset")
+      return reply(control("heading_reset", body, auth));
+    if (method == http::verb::post && path == "/api/mag/calibrate")
+      return reply(control("mag_calibrate", body, auth));
     if (method == http::verb::get && path == "/api/stream") return start_stream(target);
     if (method == http::verb::get && !srv_.opt.web_dir.empty()) return serve_file(path);
     reply({{"ok", false}, {"error", "no such resource: " + proto::safe_text(path, 128)}},
@@ -411,6 +421,7 @@ class HttpSession : public FrameConsumer,
     const double rate = std::max(1.0, srv_.pipeline.status().rate_hz);
     sse_decimation_ = std::max<std::uint64_t>(1, static_cast<std::uint64_t>(rate / hz));
     streaming_ = true;
+    ++srv_.clients;
     sse_out_ =
         "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
         "Connection: close\r\nX-Content-Type-Options: nosniff\r\n\r\n";
@@ -436,13 +447,16 @@ class HttpSession : public FrameConsumer,
                        n.mag[1], n.mag[2]});
         flags.push_back(n.filter_flags);
       }
-      sse_out_ += "data: " +
-                  proto::dump_json(json{{"tick", f->tick},
-                                        {"time_ns", f->time_ns},
-                                        {"nodes", nodes},
-                                        {"imu", imu},
-                                        {"flags", flags}}) +
-                  "\n\n";
+      json ev = {{"tick", f->tick},
+                 {"time_ns", f->time_ns},
+                 {"nodes", nodes},
+                 {"imu", imu},
+                 {"flags", flags}};
+      // body: the live body model's joint angles and stick figure of this
+      // same tick (docs/protocol.md), when the hub runs one.
+      if (const LiveBody* b = srv_.control.live_body())
+        if (json p = b->pose(*f); !p.is_null()) ev["body"] = std::move(p);
+      sse_out_ += "data: " + proto::dump_json(ev) + "\n\n";
     }
     if (sse_out_.empty()) return;
     sse_wbuf_.swap(sse_out_);

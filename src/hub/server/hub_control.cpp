@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 
@@ -30,6 +31,15 @@ std::size_t node_index(const json& body, std::size_t count) {
   if (!n.is_number_unsigned() || n.get<std::uint64_t>() >= count)
     throw std::invalid_argument("field 'node' must be a node index below " + std::to_string(count));
   return static_cast<std::size_t>(n.get<std::uint64_t>());
+}
+
+// An optional duration field in seconds.
+double seconds(const json& body, const char* name, double fallback) {
+  const auto it = body.find(name);
+  if (it == body.end()) return fallback;
+  if (!it->is_number() || !std::isfinite(it->get<double>()))
+    throw std::invalid_argument(std::string("field '") + name + "' must be a number (s)");
+  return it->get<double>();
 }
 
 // A file name a client may choose for a recording: one plain component.
@@ -110,6 +120,21 @@ HubControl::~HubControl() {
     stop_recording();
   } catch (...) {
   }
+  // Their workers use the pipeline: they go before it does.
+  if (body_) pipeline_.remove_consumer(body_.get());
+  if (magcal_) pipeline_.remove_consumer(magcal_.get());
+}
+
+void HubControl::set_live_body(std::shared_ptr<LiveBody> body) {
+  if (body_) pipeline_.remove_consumer(body_.get());
+  body_ = std::move(body);
+  if (body_) pipeline_.add_consumer(body_);
+}
+
+void HubControl::set_mag_calibration(std::shared_ptr<LiveMagCalibration> m) {
+  if (magcal_) pipeline_.remove_consumer(magcal_.get());
+  magcal_ = std::move(m);
+  if (magcal_) pipeline_.add_consumer(magcal_);
 }
 
 bool HubControl::check_token(std::string_view token) const {
@@ -190,6 +215,35 @@ json HubControl::dispatch(const proto::Request& r) {
     }
   }
   if (r.op == "record_stop") return stop_recording();
+  if (r.op == "mag_calibrate") {
+    if (!magcal_) throw std::runtime_error("this hub runs no magnetometer calibration");
+    const json& a = field(b, "action");
+    if (!a.is_string()) throw std::invalid_argument("field 'action' must be a string");
+    const std::string action = a.get<std::string>();
+    if (action == "start") return magcal_->start(node_index(b, pipeline_.nodes().size()));
+    if (action == "stop") return magcal_->stop();
+    if (action == "cancel") return magcal_->cancel();
+    throw std::invalid_argument("field 'action' must be start, stop or cancel");
+  }
+  if (r.op == "body" || r.op == "body_calibrate" || r.op == "heading_reset") {
+    if (!body_)
+      throw std::runtime_error("this hub runs no body model (mimu hub --body-model FILE)");
+    if (r.op == "body_calibrate")
+      return body_->start_calibration(seconds(b, "static_s", 3.0), seconds(b, "functional_s", 6.0));
+    if (r.op == "heading_reset") {
+      std::optional<double> target;
+      if (const auto t = b.find("target_deg"); t != b.end()) {
+        if (!t->is_number() || !std::isfinite(t->get<double>()))
+          throw std::invalid_argument("field 'target_deg' must be a number (degrees)");
+        target = t->get<double>() * M_PI / 180.0;
+      }
+      return body_->reset_heading(target);
+    }
+    json out = body_->status();
+    out["pose"] = body_->latest();
+    if (b.value("calibration", false)) out["calibration_file"] = body_->calibration_json();
+    return out;
+  }
   if (r.op.rfind("plugin_", 0) == 0) {
     if (!plugins_) throw std::runtime_error("this hub runs no plugins");
     if (r.op == "plugin_list") return {{"plugins", plugins_->list()}};
@@ -300,6 +354,8 @@ json HubControl::status_json() const {
                                 : json{{"active", false}};
   }
   if (plugins_) j["plugins"] = plugins_->list();
+  if (body_) j["body"] = body_->status()["calibration"];
+  if (magcal_) j["mag_calibration"] = magcal_->status();
   if (server_status_) j["server"] = server_status_();
   return j;
 }

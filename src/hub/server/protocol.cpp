@@ -147,18 +147,35 @@ Hello parse_hello(std::string_view payload) {
 }
 
 const std::vector<std::string>& request_ops() {
-  static const std::vector<std::string> ops = {
-      "ping",        "status",      "list_nodes",      "start",           "stop",
-      "set_rate",    "set_filter",  "get_calibration", "set_calibration", "record_start",
-      "record_stop", "plugin_load", "plugin_unload",   "plugin_list",     "plugin_available",
-      "subscribe",   "unsubscribe"};
+  static const std::vector<std::string> ops = {"ping",
+                                               "status",
+                                               "list_nodes",
+                                               "start",
+                                               "stop",
+                                               "set_rate",
+                                               "set_filter",
+                                               "get_calibration",
+                                               "set_calibration",
+                                               "record_start",
+                                               "record_stop",
+                                               "plugin_load",
+                                               "plugin_unload",
+                                               "plugin_list",
+                                               "plugin_available",
+                                               "subscribe",
+                                               "unsubscribe",
+                                               "body",
+                                               "body_calibrate",
+                                               "heading_reset",
+                                               "mag_calibrate"};
   return ops;
 }
 
 bool op_needs_token(const std::string& op) {
   static const std::vector<std::string> changing = {
-      "start",        "stop",        "set_rate",    "set_filter",   "set_calibration",
-      "record_start", "record_stop", "plugin_load", "plugin_unload"};
+      "start",           "stop",           "set_rate",      "set_filter",
+      "set_calibration", "record_start",   "record_stop",   "plugin_load",
+      "plugin_unload",   "body_calibrate", "heading_reset", "mag_calibrate"};
   return std::find(changing.begin(), changing.end(), op) != changing.end();
 }
 

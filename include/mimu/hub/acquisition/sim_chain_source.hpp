@@ -48,6 +48,19 @@ class SimChainSource : public NodeSource {
   /// ticks (kMissing: silent; kLate: delivered late; kCorrupt: CRC failure).
   void inject_fault(std::size_t node, NodeStatus status, std::uint64_t ticks);
 
+  /// The simulated subject follows the page's instructions: "stand" plays
+  /// the scenario's standing rest (the N-pose) in a loop, "move" walks on
+  /// from the end of that rest, through the ramp into the gait. Anything
+  /// else is ignored.
+  void cue_subject(const std::string& cue);
+  /// The node's owner picks it up for a hand-held magnetometer sweep
+  /// (sim/mag_sweep.hpp, "sweep") or straps it back on ("stop"): while
+  /// sweeping the node plays the simulator's magsweep motion read through
+  /// the node's own sensor errors (raw = S true + b, Eq. 1-3). The sweep is
+  /// simulated at the first cue (about a second). Throws std::out_of_range
+  /// for a bad node.
+  void cue_node(std::size_t node, const std::string& cue);
+
   static constexpr double kBaseRateHz = 1000.0;
 
  private:
@@ -66,15 +79,21 @@ class SimChainSource : public NodeSource {
     NodeStatus fault = NodeStatus::kOk;
     std::uint64_t fault_ticks = 0;
     std::size_t last_index = 0;
+    bool sweeping = false;
+    std::size_t sweep_index = 0;
   };
 
   std::vector<Segment> segments_;
+  Segment sweep_;  // error-free sweep readings, simulated at the first cue_node
+  std::uint64_t seed_ = 1;
   std::vector<NodeInfo> info_;
   std::vector<NodeState> state_;
   std::atomic<double> rate_;
   std::mutex fault_mutex_;
   std::size_t loop_samples_ = 0;
   std::size_t loop_from_ = 0;  // where the loop starts again (after the standing rest)
+  std::size_t rest_to_ = 0;    // end of the standing rest, in base samples
+  bool standing_ = false;      // cue_subject("stand"); guarded by fault_mutex_
 };
 
 }  // namespace mimu::hub

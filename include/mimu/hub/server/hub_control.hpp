@@ -16,6 +16,8 @@
 #include "mimu/hub/acquisition/pipeline.hpp"
 #include "mimu/hub/acquisition/queued_sink.hpp"
 #include "mimu/hub/plugins/plugin_service.hpp"
+#include "mimu/hub/server/live_body.hpp"
+#include "mimu/hub/server/live_mag_calibration.hpp"
 #include "mimu/hub/server/protocol.hpp"
 
 namespace mimu::hub {
@@ -51,6 +53,12 @@ class HubControl {
 
   /// Extra status from the server (clients, drops); set once before serving.
   void set_server_status(std::function<nlohmann::json()> f) { server_status_ = std::move(f); }
+  /// The live body model (null: none); set once before serving. It is added
+  /// to the pipeline's consumers here.
+  void set_live_body(std::shared_ptr<LiveBody> body);
+  const LiveBody* live_body() const { return body_.get(); }
+  /// The live magnetometer calibration (null: none); set once before serving.
+  void set_mag_calibration(std::shared_ptr<LiveMagCalibration> m);
 
  private:
   nlohmann::json dispatch(const proto::Request& r);
@@ -60,6 +68,8 @@ class HubControl {
   std::shared_ptr<PluginService> plugins_;
   ControlOptions opt_;
   std::function<nlohmann::json()> server_status_;
+  std::shared_ptr<LiveBody> body_;
+  std::shared_ptr<LiveMagCalibration> magcal_;
 
   mutable std::mutex record_mutex_;
   std::shared_ptr<QueuedSink> recording_;

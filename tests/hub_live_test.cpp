@@ -1,0 +1,255 @@
+// The live hub's body and calibration requests against a real `mimu hub`
+// process with the simulated suit: heading reset (with and without the
+// token), the body calibration from a still N-pose then walking, and a
+// node's magnetometer calibration from a hand-held sweep, written and
+// applied only when the quality gate passes.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <thread>
+
+#include "mimu/hub/server/hub_client.hpp"
+#include "mimu/math/quaternion.hpp"
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using nlohmann::json;
+
+namespace {
+
+constexpr const char* kToken = "live-test-token-0123456789";
+
+/// `mimu hub` as a child process (stdout and stderr to a file), killed at the end.
+struct HubProcess {
+  pid_t pid = -1;
+  fs::path dir, out;
+  std::uint16_t port = 0;
+
+  explicit HubProcess(const std::string& name) {
+    dir = fs::temp_directory_path() / ("mimu_hub_live_" + std::to_string(getpid()) + "_" + name);
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    out = dir / "hub.txt";
+    { std::ofstream(dir / "token.txt") << kToken << "\n"; }
+    const std::vector<std::string> args = {
+        MIMU_CLI_PATH,  "hub",       "--port", "0", "--token-file", (dir / "token.txt").string(),
+        "--record-dir", dir.string()};
+    pid = fork();
+    if (pid == 0) {
+      std::FILE* f = std::freopen(out.c_str(), "w", stdout);
+      (void)f;
+      dup2(fileno(stdout), 2);
+      std::vector<char*> argv;
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    const std::regex re("listening on 127\\.0\\.0\\.1:([0-9]+)");
+    for (int i = 0; i < 600 && port == 0; ++i) {
+      std::smatch m;
+      const std::string s = output();
+      if (std::regex_search(s, m, re)) port = static_cast<std::uint16_t>(std::stoi(m[1].str()));
+      std::this_thread::sleep_for(50ms);
+    }
+  }
+  std::string output() const {
+    std::ifstream in(out);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  }
+  mimu::hub::HubClient client(bool with_token) const {
+    mimu::hub::ClientOptions o;
+    o.port = port;
+    if (with_token) o.token = kToken;
+    o.timeout = 20s;
+    return mimu::hub::HubClient(o);
+  }
+  ~HubProcess() {
+    if (pid > 0) {
+      kill(pid, SIGTERM);
+      waitpid(pid, nullptr, 0);
+    }
+    std::error_code ec;
+    fs::remove_all(dir, ec);
+  }
+};
+
+using Quatd = mimu::math::Quat<double>;
+
+Quatd quat(const json& q) {
+  return Quatd(q[0], q[1], q[2], q[3]);
+}
+
+// Heading of a segment: its anterior axis (x) on the horizontal, deg from East to North.
+double heading_deg(const json& q) {
+  const Eigen::Vector3d x = mimu::math::rotate<double>(quat(q), Eigen::Vector3d::UnitX());
+  return std::atan2(x.y(), x.x()) * 180.0 / M_PI;
+}
+
+double wrap_deg(double a) {
+  return std::remainder(a, 360.0);
+}
+
+/// Polls `op` until pred(reply) or the timeout; returns the last reply.
+template <typename Pred>
+json poll(mimu::hub::HubClient& c, const std::string& op, Pred pred, std::chrono::seconds timeout) {
+  const auto until = std::chrono::steady_clock::now() + timeout;
+  json r;
+  do {
+    r = c.request(op);
+    if (pred(r)) break;
+    std::this_thread::sleep_for(200ms);
+  } while (std::chrono::steady_clock::now() < until);
+  return r;
+}
+
+}  // namespace
+
+TEST(HubLive, HeadingResetNeedsTheTokenAndTurnsEverySegmentOntoTheTarget) {
+  HubProcess hub("reset");
+  ASSERT_NE(hub.port, 0) << hub.output();
+  auto watcher = hub.client(false);
+  const json before = poll(
+      watcher, "body", [](const json& r) { return r["pose"].is_object(); }, 10s);
+  ASSERT_TRUE(before["pose"].is_object()) << before.dump();
+  ASSERT_EQ(before["pose"]["segments"].size(), 7u);
+  EXPECT_EQ(before["calibration"]["source"], "nominal");
+
+  const json refused = watcher.request("heading_reset");
+  EXPECT_FALSE(refused["ok"].get<bool>());
+  EXPECT_NE(refused["error"].get<std::string>().find("token"), std::string::npos);
+
+  // Aim 60 degrees away from the pelvis' current heading, so that the reset
+  // must change it.
+  const double target = wrap_deg(heading_deg(before["pose"]["segments"][0]["q"]) + 60.0);
+  auto admin = hub.client(true);
+  const json reset = admin.request("heading_reset", {{"target_deg", target}});
+  ASSERT_TRUE(reset["ok"].get<bool>()) << reset.dump();
+  EXPECT_NEAR(wrap_deg(reset["heading_deg"].get<double>() - target), 0.0, 1e-6);
+  // A few milliseconds later every segment still faces the target: the gait
+  // turns a segment about the vertical by a few degrees at most in that time.
+  const json after = admin.request("body");
+  ASSERT_TRUE(after["pose"].is_object());
+  EXPECT_GT(after["pose"]["tick"].get<std::uint64_t>(), 0u);
+  for (const auto& s : after["pose"]["segments"]) {
+    const double h = heading_deg(s["q"]);
+    // Segments swing in the sagittal plane: their heading stays near the
+    // target unless the anterior axis points near the vertical.
+    const Eigen::Vector3d x = mimu::math::rotate<double>(quat(s["q"]), Eigen::Vector3d::UnitX());
+    if (std::abs(x.z()) < 0.8) EXPECT_NEAR(wrap_deg(h - target), 0.0, 15.0) << s.dump();
+  }
+  // Over HTTP it is the same request; without a token the hub refuses it.
+  const json bad = watcher.request("body_calibrate");
+  EXPECT_FALSE(bad["ok"].get<bool>());
+}
+
+TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
+  HubProcess hub("body");
+  ASSERT_NE(hub.port, 0) << hub.output();
+  auto admin = hub.client(true);
+  const json bad = admin.request("body_calibrate", {{"static_s", 0.2}});
+  EXPECT_FALSE(bad["ok"].get<bool>());
+  const json started = admin.request("body_calibrate", {{"static_s", 3.0}, {"functional_s", 6.0}});
+  ASSERT_TRUE(started["ok"].get<bool>()) << started.dump();
+  const json again = admin.request("body_calibrate");
+  EXPECT_FALSE(again["ok"].get<bool>());  // one at a time
+  // While still: the simulated subject stands, the joints hardly move.
+  std::this_thread::sleep_for(1500ms);
+  const json still = admin.request("body");
+  EXPECT_EQ(still["calibration"]["phase"], "still");
+  const json done = poll(
+      admin, "body",
+      [](const json& r) {
+        return r["calibration"]["calibrations"].get<int>() >= 1 ||
+               !r["calibration"]["error"].get<std::string>().empty();
+      },
+      90s);
+  ASSERT_EQ(done["calibration"]["error"], "") << done.dump();
+  EXPECT_EQ(done["calibration"]["source"], "calibrated");
+  EXPECT_EQ(done["calibration"]["method"], "static+functional");
+  // Walking now: the right knee flexes through its gait range (about 0 to
+  // 60 degrees); sampled over 2 s.
+  std::size_t knee = 99;
+  for (std::size_t j = 0; j < done["joints"].size(); ++j)
+    if (done["joints"][j]["name"] == "knee_r") knee = j;
+  ASSERT_LT(knee, 6u);
+  double lo = 1e9, hi = -1e9;
+  for (int i = 0; i < 40; ++i) {
+    const json b = admin.request("body");
+    const double f = b["pose"]["angles"][knee][0].get<double>();
+    lo = std::min(lo, f);
+    hi = std::max(hi, f);
+    std::this_thread::sleep_for(50ms);
+  }
+  EXPECT_GT(hi - lo, 25.0) << lo << " .. " << hi;
+  EXPECT_GT(lo, -15.0);
+  EXPECT_LT(hi, 90.0);
+  const json st = admin.request("status");
+  EXPECT_EQ(st["body"]["source"], "calibrated");
+}
+
+TEST(HubLive, MagnetometerSweepIsAppliedOnlyWhenTheGatePasses) {
+  HubProcess hub("mag");
+  ASSERT_NE(hub.port, 0) << hub.output();
+  auto admin = hub.client(true);
+  const std::size_t node = 2;
+  const json truth = admin.request("get_calibration", {{"node", node}})["calibration"];
+  // The node forgets its magnetometer calibration (S = I, b = 0).
+  json blank = truth;
+  blank["mag"] = {{"S", {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}}, {"b", {0, 0, 0}}};
+  ASSERT_TRUE(
+      admin.request("set_calibration", {{"node", node}, {"calibration", blank}})["ok"].get<bool>());
+
+  // A sweep stopped after a second covers too little of the sphere: refused,
+  // nothing written or applied.
+  ASSERT_TRUE(
+      admin.request("mag_calibrate", {{"node", node}, {"action", "start"}})["ok"].get<bool>());
+  std::this_thread::sleep_for(1s);
+  ASSERT_TRUE(admin.request("mag_calibrate", {{"action", "stop"}})["ok"].get<bool>());
+  json st = poll(
+      admin, "status", [](const json& r) { return r["mag_calibration"]["phase"] == "idle"; }, 60s);
+  EXPECT_FALSE(st["mag_calibration"]["last"]["applied"].get<bool>())
+      << st["mag_calibration"].dump();
+  EXPECT_FALSE(fs::exists(hub.dir / "node2_magcal.json"));
+  EXPECT_EQ(admin.request("get_calibration", {{"node", node}})["calibration"]["mag"], blank["mag"]);
+
+  // A full sweep: the coverage grows as it fills, then the fit passes.
+  ASSERT_TRUE(
+      admin.request("mag_calibrate", {{"node", node}, {"action", "start"}})["ok"].get<bool>());
+  std::vector<double> coverage;
+  for (int i = 0; i < 150; ++i) {
+    std::this_thread::sleep_for(200ms);
+    st = admin.request("status");
+    coverage.push_back(st["mag_calibration"]["coverage"].get<double>());
+    if (coverage.back() > 0.85 && st["mag_calibration"]["seconds"].get<double>() > 20) break;
+  }
+  ASSERT_GE(coverage.size(), 3u);
+  EXPECT_LT(coverage[1], coverage.back());
+  EXPECT_GT(coverage.back(), 0.7);
+  ASSERT_TRUE(admin.request("mag_calibrate", {{"action", "stop"}})["ok"].get<bool>());
+  st = poll(
+      admin, "status", [](const json& r) { return r["mag_calibration"]["phase"] == "idle"; }, 120s);
+  const json last = st["mag_calibration"]["last"];
+  ASSERT_TRUE(last["passed"].get<bool>()) << last.dump();
+  EXPECT_TRUE(last["applied"].get<bool>());
+  EXPECT_TRUE(fs::exists(hub.dir / "node2_magcal.json"));
+  EXPECT_TRUE(fs::exists(hub.dir / "node2_magcal.bin"));
+  // A later status and get_calibration show it applied, and it is the
+  // node's own sensor: hard iron within 1 uT of the simulated truth.
+  const json now = admin.request("get_calibration", {{"node", node}})["calibration"];
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(now["mag"]["b"][k].get<double>(), truth["mag"]["b"][k].get<double>(), 1.0)
+        << now.dump();
+  EXPECT_NE(now["mag"], blank["mag"]);
+}
