@@ -254,6 +254,7 @@ function buildPlots() {
     makePlot('filter flags', series, () => [hist.t, ...hist.flags], {
       height: 300,
       legend: false,
+      ylabel: 'flag (set while drawn)',
       scales: { y: { range: [-0.6, FLAG_NAMES.length - 0.4] } },
       yaxis: { splits: () => FLAG_NAMES.map((_, k) => k), values: (_, v) => v.map((k) => FLAG_NAMES[k] ?? ''), size: 115 },
     });

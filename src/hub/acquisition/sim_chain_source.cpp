@@ -10,7 +10,7 @@
 
 namespace mimu::hub {
 
-SimChainSource::SimChainSource(const SimChainOptions& opt) : rate_(opt.rate_hz), seed_(opt.seed) {
+SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), rate_(opt.rate_hz) {
   if (opt.nodes < 1) throw std::invalid_argument("sim chain: nodes must be at least 1");
   if (!(opt.loop_s >= 1.0)) throw std::invalid_argument("sim chain: loop_s must be at least 1 s");
   if (!supports_rate(opt.rate_hz))
