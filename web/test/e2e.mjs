@@ -60,10 +60,10 @@ const cleanup = async () => {
   rmSync(work, { recursive: true, force: true });
 };
 const watchdog = setTimeout(async () => {
-  console.error('FAIL: the test took longer than 150 s');
+  console.error('FAIL: the test took longer than 240 s');
   await cleanup();
   process.exit(1);
-}, 150000);
+}, 240000);
 
 function getJson(port, path, method = 'GET', token) {
   return new Promise((res, rej) => {
@@ -269,6 +269,28 @@ try {
   }
   await sleep(1500);
   await screenshot(page, 'web-body.png');
+
+  // Magnetometer calibration of node 2 from the page: the sweep's coverage
+  // fills in the status, the second press fits it, and the hub applies it
+  // (the gate passed) or names why not.
+  await page.selectOption('[data-testid=node-select]', '2');
+  await page.click('[data-testid=btn-magcal]');
+  const swept = await until('the sweep to cover the sphere', async () => {
+    const m = (await getJson(port, '/api/status')).mag_calibration;
+    return m.phase === 'sweeping' && m.coverage > 0.85 && m.seconds > 20 && m;
+  }, 60000).catch(() => null);
+  check('the sweep fills the sphere (status coverage)', !!swept, swept ? `${(100 * swept.coverage).toFixed(0)} % in ${swept.seconds.toFixed(0)} s` : 'no');
+  check('the page shows the coverage', await page.evaluate(() => /sweeping, \d+ % of the sphere/.test(document.querySelector('[data-testid=status-magcal]').textContent)));
+  await page.click('[data-testid=btn-magcal]');
+  const fitted = await until('the fit', async () => {
+    const m = (await getJson(port, '/api/status')).mag_calibration;
+    return m.phase === 'idle' && m.last && m;
+  }, 60000).catch(() => null);
+  check('the sweep is fitted, gated and applied to node 2', fitted?.last?.node === 2 && fitted.last.passed && fitted.last.applied,
+    fitted ? JSON.stringify(fitted.last).slice(0, 300) : 'no');
+  await until('the page to say applied', () => page.evaluate(() => /applied/.test(document.querySelector('[data-testid=status-magcal]').textContent)), 5000)
+    .then(() => check('the page shows it applied', true), (e) => check('the page shows it applied', false, e.message));
+  await page.selectOption('[data-testid=node-select]', '0');
 
   // Stop from the page.
   await page.click('[data-testid=btn-stop]');
