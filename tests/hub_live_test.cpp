@@ -147,9 +147,11 @@ TEST(HubLive, HeadingResetNeedsTheTokenAndTurnsEverySegmentOntoTheTarget) {
     // Segments swing in the sagittal plane: their heading stays near the
     // target unless the anterior axis points near the vertical.
     const Eigen::Vector3d x = mimu::math::rotate<double>(quat(s["q"]), Eigen::Vector3d::UnitX());
-    if (std::abs(x.z()) < 0.8) EXPECT_NEAR(wrap_deg(h - target), 0.0, 15.0) << s.dump();
+    if (std::abs(x.z()) < 0.8) {
+      EXPECT_NEAR(wrap_deg(h - target), 0.0, 15.0) << s.dump();
+    }
   }
-  // Over HTTP it is the same request; without a token the hub refuses it.
+  // The body calibration changes the hub too: refused without the token.
   const json bad = watcher.request("body_calibrate");
   EXPECT_FALSE(bad["ok"].get<bool>());
 }
