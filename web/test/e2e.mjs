@@ -267,6 +267,17 @@ try {
     check('walking bends the right knee (flexion range > 20°)', Math.max(...flex) - Math.min(...flex) > 20,
       `${Math.min(...flex).toFixed(1)}° to ${Math.max(...flex).toFixed(1)}°`);
   }
+  // Heading reset over HTTP: refused without the token; with it every
+  // segment takes the pelvis' heading at that tick.
+  {
+    const refused = await getJson(port, '/api/body/heading_reset', 'POST');
+    check('heading reset without the token is refused', refused.ok === false && /token/.test(refused.error), JSON.stringify(refused));
+    const r = await getJson(port, '/api/body/heading_reset', 'POST', token);
+    check('heading reset with the token', r.ok === true && Number.isFinite(r.heading_deg), JSON.stringify(r));
+    await page.click('[data-testid=btn-heading-reset]');
+    await until('the page\'s reset', () => page.evaluate(() => /heading reset: ok/.test(document.querySelector('[data-testid=msg]').textContent)), 5000)
+      .then(() => check('Heading reset from the page', true), (e) => check('Heading reset from the page', false, e.message));
+  }
   await sleep(1500);
   await screenshot(page, 'web-body.png');
 
