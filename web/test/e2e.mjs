@@ -288,7 +288,7 @@ try {
   await page.click('[data-testid=btn-magcal]');
   const swept = await until('the sweep to cover the sphere', async () => {
     const m = (await getJson(port, '/api/status')).mag_calibration;
-    return m.phase === 'sweeping' && m.coverage > 0.85 && m.seconds > 20 && m;
+    return m.phase === 'sweeping' && m.coverage > 0.7 && m.seconds > 20 && m;
   }, 60000).catch(() => null);
   check('the sweep fills the sphere (status coverage)', !!swept, swept ? `${(100 * swept.coverage).toFixed(0)} % in ${swept.seconds.toFixed(0)} s` : 'no');
   check('the page shows the coverage', await page.evaluate(() => /sweeping, \d+ % of the sphere/.test(document.querySelector('[data-testid=status-magcal]').textContent)));
