@@ -87,7 +87,7 @@ mimu_layer(hub_acquisition FOLDERS hub/acquisition DEPS mimu_hub_devices mimu_si
            Threads::Threads)
 mimu_layer(hub_recording FOLDERS hub/recording DEPS mimu_hub_acquisition)
 mimu_layer(hub_plugins FOLDERS hub/plugins DEPS mimu_hub_acquisition ${CMAKE_DL_LIBS})
-mimu_layer(hub_server FOLDERS hub/server DEPS mimu_hub_recording mimu_hub_plugins
+mimu_layer(hub_server FOLDERS hub/server DEPS mimu_hub_recording mimu_hub_plugins mimu_body mimu_calib
            PRIVATE_DEPS Boost::headers)
 mimu_layer(hub FOLDERS hub DEPS mimu_hub_server)
 # Many hubs: MQTT streams, clock sync between hubs, merge by time.
