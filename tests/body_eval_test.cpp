@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include "mimu/body/sim_eval.hpp"
@@ -23,6 +24,25 @@ const mimu::body::SimSession& session() {
     o.internal_rate_hz = 4000;
     o.walk_s = 8;
     o.mount_offset_deg = 20;
+    return mimu::body::simulate_session(
+        mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json"),
+        o);
+  }();
+  return s;
+}
+
+// Soft-tissue wobble at the real qmt amplitudes (thighs 288 deg/s RMS above
+// 3 Hz about the long axis) on top of the random 10-20 deg mounting errors.
+const mimu::body::SimSession& soft_session() {
+  static const mimu::body::SimSession s = [] {
+    mimu::body::SimSessionOptions o;
+    o.scenario = "walking";
+    o.seed = 7;
+    o.rate_hz = 200;
+    o.internal_rate_hz = 4000;
+    o.walk_s = 20;
+    o.mount_offset_deg = 20;
+    o.soft_tissue_scale = 1.0;
     return mimu::body::simulate_session(
         mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json"),
         o);
@@ -101,6 +121,42 @@ TEST(BodyEval, FunctionalCalibrationFindsTheWholeFrameAndAnglesFollowTruth) {
   for (double m : st.mount_error_deg) st_worst = std::max(st_worst, m);
   for (double m : fn.mount_error_deg) fn_worst = std::max(fn_worst, m);
   EXPECT_LT(fn_worst, st_worst);
+}
+
+// With the wobble the functional calibration still finds every mounting (the
+// joint-axis fit is low-passed below it) in 9D and the thighs' and shanks'
+// in 6D. In 6D the pelvis keeps its nominal strapping (no hinge, and no
+// shared heading carries its neighbours' axes to it) and the feet come out
+// within 6 deg (docs/body.md: not yet the 2 deg goal). Flexion and
+// ab/adduction follow the truth within 3 deg RMSE; the axial rotations carry
+// the wobble itself (the sensors turn by about 3 deg RMS about the long axis
+// against the bone, which no orientation filter can tell from the bone's
+// own turning), within 5.
+TEST(BodyEval, SoftTissueWobbleAndRandomMountsIn9DAnd6D) {
+  mimu::body::SimSession s = soft_session();
+  for (const bool mag : {true, false}) {
+    if (!mag) mimu::body::refuse_session(s, "robust", false);
+    const auto fn = mimu::body::evaluate_session(s, true);
+    const char* d = mag ? "9D" : "6D";
+    for (std::size_t i = 0; i < fn.calibration.segments.size(); ++i) {
+      std::printf("%s %-8s mount error %.2f deg, segment orientation RMSE %.2f deg\n", d,
+                  fn.calibration.segments[i].segment.c_str(), fn.mount_error_deg[i],
+                  fn.segment_error_deg[i]);
+      if (!mag && i == 0) continue;
+      const bool foot = fn.calibration.segments[i].segment.find("foot") == 0;
+      EXPECT_LT(fn.mount_error_deg[i], !mag && foot ? 6.0 : 2.0)
+          << d << " " << fn.calibration.segments[i].segment;
+    }
+    for (const auto& e : fn.errors) {
+      std::printf("%s %-26s RMSE %.2f deg\n", d, e.channel.c_str(), e.rmse_deg);
+      const bool hip_axial =
+          e.channel.find("hip") == 0 && e.channel.find("internal_rotation") != std::string::npos;
+      // In 6D the hips' axial rotation rests on the pelvis' nominal frame.
+      if (mag || !hip_axial) {
+        EXPECT_LT(e.rmse_deg, 3.0) << d << " " << e.channel;
+      }
+    }
+  }
 }
 
 }  // namespace

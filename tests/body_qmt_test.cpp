@@ -20,7 +20,9 @@
 
 #include "helpers/cli_run.hpp"
 #include "mimu/body/calibration.hpp"
+#include "mimu/body/session_files.hpp"
 #include "mimu/math/quaternion.hpp"
+#include "mimu/sim/soft_tissue.hpp"
 
 namespace {
 
@@ -170,8 +172,8 @@ TEST_F(BodyQmt, SegmentFramesAgreeWithQmtsHandTunedOnes) {
         mimu::math::quat_angle_between<double>(q.normalized(), s.q_segment_in_sensor) * 180 /
         std::numbers::pi;
     // The reference is hand-tuned by eye; its own note expects an automatic
-    // calibration within about 10-20 deg of it.
-    EXPECT_LT(deg, 20.0) << s.segment;
+    // calibration within about 10-20 deg of it. Goal: 15 deg.
+    EXPECT_LT(deg, 15.0) << s.segment;
     std::printf("%-8s %5.1f deg from qmt_hand_tuned.json\n", s.segment.c_str(), deg);
   }
 }
@@ -187,9 +189,11 @@ TEST_F(BodyQmt, KneesArePhysiological) {
     EXPECT_LE(*hi, 120.0) << k;
     const double sitting = mean_over(c, k + ".flexion", 15, 35);
     EXPECT_NEAR(sitting, 80.0, 15.0) << k;
-    // Measured, not yet at the 95 % goal (docs/body.md): printed only.
+    // Goal: within +-20 deg for at least 95 % of the walking samples.
     const double add = share_within(c, k + ".adduction", 20, kWalking);
     const double rot = share_within(c, k + ".internal_rotation", 20, kWalking);
+    EXPECT_GE(add, 0.95) << k;
+    EXPECT_GE(rot, 0.95) << k;
     std::printf(
         "%s: flexion %.1f..%.1f deg, sitting %.1f deg; walking within +-20 deg: adduction "
         "%.1f %%, rotation %.1f %%\n",
@@ -272,6 +276,97 @@ TEST_F(BodyQmt, HeadingResetFromTheCommandLine) {
       << r.output;
 }
 
+// The upper body on the recording's back, head and arm sensors: the same
+// chain (static N-pose at 0.2-2 s with the arms hanging, the elbow axes from
+// the arm swing of the walk, held perpendicular to the long axes).
+// Plausible (anatomical ranges and the postures of the recording): elbow
+// flexion within -10..150 deg over the whole recording and -10..40 while
+// standing with the arms hanging (0.2-4 s); shoulder flexion within -60..180
+// and abduction within -30..180 over the whole recording, and within +-30
+// deg (flexion) and +-20 deg (abduction) for 95 % of walking samples (the
+// arms swing by the sides). The standing figures hold by construction near
+// the static window; the walking ones do not.
+TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
+  const std::string map = " --model " + kSource + "/config/body/upper_body.json --map " + kSource +
+                          "/config/body/qmt_upper_body.map.json";
+  const std::string cal = (dir_ / "upper_cal.json").string(), csv = (dir_ / "upper.csv").string();
+  CliResult r =
+      run("body calibrate " + file() + map + " --static 0.2:2.0 --functional 56:75 -o " + cal);
+  ASSERT_EQ(r.status, 0) << r.output;
+  std::printf("%s", r.output.c_str());
+  EXPECT_NE(r.output.find("functional (elbow_r)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("functional (elbow_l)"), std::string::npos) << r.output;
+  r = run("body angles " + file() + map + " --calibration " + cal + " -o " + csv);
+  ASSERT_EQ(r.status, 0) << r.output;
+  const Csv c = read_csv(csv);
+  const std::vector<std::pair<double, double>> standing = {{0.2, 4.0}};
+  for (const char* side : {"r", "l"}) {
+    const std::string e = std::string("elbow_") + side, s = std::string("shoulder_") + side;
+    const auto& f = c.col(e + ".flexion");
+    const auto [lo, hi] = std::minmax_element(f.begin(), f.end());
+    const auto& sf = c.col(s + ".flexion");
+    const auto [sflo, sfhi] = std::minmax_element(sf.begin(), sf.end());
+    const auto& sa = c.col(s + ".abduction");
+    const auto [salo, sahi] = std::minmax_element(sa.begin(), sa.end());
+    const double e_stand = mean_over(c, e + ".flexion", 0.2, 4.0);
+    const double e_sit = mean_over(c, e + ".flexion", 15, 35);
+    const double e_walk_in = share_within(c, e + ".flexion", 40, kWalking);
+    const double sf_walk = share_within(c, s + ".flexion", 30, kWalking);
+    const double sa_walk = share_within(c, s + ".abduction", 20, kWalking);
+    const double sf_stand = share_within(c, s + ".flexion", 20, standing);
+    std::printf(
+        "%s: flexion %.1f..%.1f deg, standing %.1f, sitting %.1f, walking within 40 deg %.1f %%\n"
+        "%s: flexion %.1f..%.1f, abduction %.1f..%.1f deg; walking flexion within +-30 %.1f %%, "
+        "abduction within +-20 %.1f %%; standing flexion within +-20 %.1f %%\n",
+        e.c_str(), *lo, *hi, e_stand, e_sit, 100 * e_walk_in, s.c_str(), *sflo, *sfhi, *salo, *sahi,
+        100 * sf_walk, 100 * sa_walk, 100 * sf_stand);
+    // Reached: the standing elbows and the walking shoulder flexion. Not yet
+    // (docs/body.md, printed above): the elbow range over the whole
+    // recording (the right elbow's angle wraps through 180 deg in places,
+    // the left reads down to -17 deg) and the left shoulder's abduction
+    // while walking.
+    EXPECT_GE(e_stand, -10.0) << e;
+    EXPECT_LE(e_stand, 40.0) << e;
+    EXPECT_GE(sf_walk, 0.95) << s;
+  }
+}
+
+// The simulator's soft-tissue wobble (sim/soft_tissue.hpp) carries the
+// amplitudes of this recording: the rate about each leg sensor's standing
+// vertical (its segment's long axis), above 3 Hz, while walking.
+TEST_F(BodyQmt, SoftTissueVibrationIsWhatTheSimulatorUses) {
+  const auto model = mimu::body::read_body_model(kSource + "/config/body/lower_body.json");
+  const auto map = mimu::body::read_node_map(kSource + "/config/body/qmt_lower_body.map.json");
+  const auto in = mimu::body::read_session(file(), mimu::body::apply_map(model, map), map);
+  ASSERT_EQ(in.recordings.size(), 7u);
+  for (std::size_t i = 0; i < 7; ++i) {
+    const auto& r = in.recordings[i];
+    Eigen::Vector3d up = Eigen::Vector3d::Zero(), bias = Eigen::Vector3d::Zero();
+    for (std::size_t k = 20; k < 200; ++k) {  // 0.2-2 s, quiet standing
+      up += r.acc[k];
+      bias += r.gyr[k];
+    }
+    up.normalize();
+    bias /= 180.0;
+    std::vector<Eigen::Vector3d> axial;
+    for (const auto& g : r.gyr) axial.emplace_back((g - bias).dot(up), 0, 0);
+    const auto low = mimu::body::lowpass_zero_phase(axial, r.sampling_rate_hz, 3.0);
+    double sum = 0;
+    std::size_t n = 0;
+    for (const auto& [a, b] : kWalking)
+      for (auto k = static_cast<std::size_t>(a * 100); k < static_cast<std::size_t>(b * 100); ++k) {
+        const double hi = axial[k].x() - low[k].x();
+        sum += hi * hi;
+        ++n;
+      }
+    const double rms = std::sqrt(sum / static_cast<double>(n)) * 180 / std::numbers::pi;
+    const double sim = mimu::sim::qmt_soft_tissue_rms_dps()[i];
+    std::printf("%-8s %6.1f deg/s RMS above 3 Hz about the long axis (simulator: %.0f)\n",
+                model.segments[i].name.c_str(), rms, sim);
+    EXPECT_NEAR(rms, sim, 0.05 * sim + 2.0) << model.segments[i].name;
+  }
+}
+
 TEST_F(BodyQmt, BadInputIsNamed) {
   const std::string map = " --map " + kSource + "/config/body/qmt_lower_body.map.json";
   const std::string out = " -o " + (dir_ / "bad.json").string();
@@ -306,6 +401,20 @@ TEST_F(BodyQmt, BadInputIsNamed) {
           (dir_ / "x.csv").string());
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.output.find("calibration of 'upper_body', not of the model 'lower_body'"),
+            std::string::npos)
+      << r.output;
+  // A calibration of this model's name whose segments sit on other nodes.
+  const std::string other = (dir_ / "other.json").string();
+  {
+    std::ifstream lower(dir_ / "lower.json");
+    auto j = nlohmann::json::parse(lower);
+    j["segments"][2]["node"] = "knee_sensor";
+    std::ofstream(other) << j.dump();
+  }
+  r = run("body angles " + file() + map + " --calibration " + other + " -o " +
+          (dir_ / "x.csv").string());
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("field 'segments[2]': 'shank_r' on node 'knee_sensor'"),
             std::string::npos)
       << r.output;
 }

@@ -18,6 +18,7 @@
 #include "mimu/sensor/calibration.hpp"
 #include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
+#include "mimu/sim/soft_tissue.hpp"
 
 namespace fs = std::filesystem;
 using namespace mimu;
@@ -83,6 +84,48 @@ TEST(SimTruth, RateIntegratesToOrientation) {
       EXPECT_LT(worst, 0.05 * kDeg) << name << " node " << node;
     }
   }
+}
+
+// Soft-tissue wobble: the thigh sensor turns about the thigh's long axis on
+// top of the gait, with an exact rate (the 10 kHz integration agrees), the
+// RMS rate the real qmt thighs show, and not at all during the initial rest.
+TEST(SimTruth, SoftTissueWobbleAboutTheLongAxis) {
+  sim::ScenarioConfig c = config("walking", 20.0, 200);
+  c.gait.mount_offset_deg = 20;
+  const sim::Scenario rigid = sim::build_scenario(c);
+  sim::Scenario soft = sim::build_scenario(c);
+  const auto w = sim::add_soft_tissue_wobble(soft, 1.0, c.gait.initial_rest_s, c.seed);
+  ASSERT_EQ(w.size(), soft.nodes.size());
+  const std::size_t thigh = 1;
+  EXPECT_NEAR(w[thigh].rms_rate_rad_s() / kDeg, sim::qmt_soft_tissue_rms_dps()[thigh], 1e-9);
+  for (double f : w[thigh].freq_hz) {
+    EXPECT_GE(f, 8.0);
+    EXPECT_LE(f, 20.0);
+  }
+  const auto a = sim::simulate_node(rigid, thigh, sim::sim_options(c));
+  const auto b = sim::simulate_node(soft, thigh, sim::sim_options(c));
+  EXPECT_LT(b.max_integration_error_rad, 1e-8);
+  // The long axis (z of the gait model's segment frame) in the sensor frame;
+  // the wobble turns about it, so its rate adds to that component only.
+  const Vec3 axis = math::rotate_inverse<double>(soft.nodes[thigh].mount, Vec3::UnitZ());
+  double sum = 0, rest = 0;
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < a.truth_gyr.size(); ++k) {
+    const double t = static_cast<double>(k) / c.rate_hz;
+    const double d = b.truth_gyr[k].dot(axis) - a.truth_gyr[k].dot(axis);
+    if (t < c.gait.initial_rest_s) rest = std::max(rest, std::abs(d));
+    if (t > c.gait.initial_rest_s + 1.5) {
+      sum += d * d;
+      ++n;
+      // Off the long axis the two agree to the wobble's small turn of the
+      // perpendicular components.
+      EXPECT_NEAR((b.truth_gyr[k] - b.truth_gyr[k].dot(axis) * axis).norm(),
+                  (a.truth_gyr[k] - a.truth_gyr[k].dot(axis) * axis).norm(), 1e-6);
+    }
+  }
+  EXPECT_LT(rest, 1e-12);
+  EXPECT_NEAR(std::sqrt(sum / static_cast<double>(n)) / kDeg, sim::qmt_soft_tissue_rms_dps()[thigh],
+              0.1 * sim::qmt_soft_tissue_rms_dps()[thigh]);
 }
 
 TEST(SimTruth, SpecificForceAtRestIsGravity) {

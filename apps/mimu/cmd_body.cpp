@@ -190,8 +190,8 @@ struct EvalArgs {
   std::string scenario = "walking", model = default_model(), plot;
   std::vector<std::string> filters = {"robust", "ekf2"};
   std::uint64_t seed = 1;
-  double rate_hz = 1000, walk_s = 20, mount_offset_deg = 20;
-  bool functional_only = false, no_functional_phase = false;
+  double rate_hz = 1000, walk_s = 20, mount_offset_deg = 20, wobble = 0;
+  bool functional_only = false, no_functional_phase = false, no_mag = false;
 };
 
 void plot_session(const std::string& path, const body::SimSession& s,
@@ -251,10 +251,11 @@ void plot_session(const std::string& path, const body::SimSession& s,
 void run_eval(const EvalArgs& a) {
   const body::BodyModel model = body::read_body_model(a.model);
   fmt::print(
-      "{} (seed {}, {:g} Hz, mounts {:g}-{:g} deg off, {} functional phase): joint-angle "
-      "RMSE over {:g} s of full gait, deg\n",
+      "{} (seed {}, {:g} Hz, mounts {:g}-{:g} deg off, {} functional phase, soft-tissue "
+      "wobble x {:g}, {}): joint-angle RMSE over {:g} s of full gait, deg\n",
       a.scenario, a.seed, a.rate_hz, a.mount_offset_deg / 2, a.mount_offset_deg,
-      a.no_functional_phase ? "no" : "with", a.walk_s);
+      a.no_functional_phase ? "no" : "with", a.wobble,
+      a.no_mag ? "6D, joint heading correction" : "9D", a.walk_s);
   const char* channels[] = {"hip_r.flexion",       "hip_l.flexion",   "knee_r.flexion",
                             "knee_l.flexion",      "hip_r.adduction", "hip_r.internal_rotation",
                             "ankle_r.dorsiflexion"};
@@ -269,10 +270,12 @@ void run_eval(const EvalArgs& a) {
   o.walk_s = a.walk_s;
   o.mount_offset_deg = a.mount_offset_deg;
   o.functional_phase = !a.no_functional_phase;
+  o.soft_tissue_scale = a.wobble;
+  o.use_magnetometer = !a.no_mag;
   o.filter = a.filters.front();
   body::SimSession s = body::simulate_session(model, o);
   for (const auto& f : a.filters) {
-    if (f != a.filters.front()) body::refuse_session(s, f);
+    if (f != a.filters.front()) body::refuse_session(s, f, !a.no_mag);
     std::vector<body::SessionEvaluation> evs;
     for (bool functional : {false, true}) {
       if (a.functional_only && !functional) continue;
@@ -395,6 +398,13 @@ void add_body_command(CLI::App& app) {
   ev->add_option("--mount-offset", ea->mount_offset_deg,
                  "Mounting error of each node, deg (random axis, 0.5-1 x this)")
       ->capture_default_str();
+  ev->add_option("--wobble", ea->wobble,
+                 "Soft-tissue wobble about each segment's long axis, 8-20 Hz: x the RMS rates "
+                 "measured on a real person (1: like the qmt recording)")
+      ->check(CLI::Range(0.0, 3.0))
+      ->capture_default_str();
+  ev->add_flag("--no-mag", ea->no_mag,
+               "6D: fuse without the magnetometer, headings corrected from the joint axes");
   ev->add_flag("--functional", ea->functional_only,
                "Only the static + functional calibration (default: both)");
   ev->add_flag("--no-functional-phase", ea->no_functional_phase,

@@ -224,6 +224,62 @@ HingeFit fit_hinge_axis(const std::vector<Vec3>& g1, const std::vector<Vec3>& g2
   return best;
 }
 
+HingeFit fit_hinge_axis_perpendicular(const std::vector<Vec3>& g1, const std::vector<Vec3>& g2,
+                                      const Vec3& y1, const Vec3& y2) {
+  const std::size_t n = std::min(g1.size(), g2.size());
+  // An orthonormal pair spanning the plane perpendicular to y: j(t) = cos t
+  // e1 + sin t e2; an axis is a line, so t in [0, pi) covers it.
+  auto plane = [](const Vec3& y) {
+    const Vec3 e1 = any_perpendicular(y);
+    return std::pair<Vec3, Vec3>(e1, y.cross(e1));
+  };
+  const std::pair<Vec3, Vec3> p1 = plane(y1.normalized()), p2 = plane(y2.normalized());
+  auto axis = [](const std::pair<Vec3, Vec3>& e, double t) {
+    return Vec3(std::cos(t) * e.first + std::sin(t) * e.second);
+  };
+  auto cost = [&](double t1, double t2) {
+    const Vec3 j1 = axis(p1, t1), j2 = axis(p2, t2);
+    double sum = 0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const double e = g1[k].cross(j1).norm() - g2[k].cross(j2).norm();
+      sum += e * e;
+    }
+    return sum;
+  };
+  constexpr int kGrid = 60;  // 3 deg
+  const double step = std::numbers::pi / kGrid;
+  double best = std::numeric_limits<double>::infinity(), t1 = 0, t2 = 0;
+  for (int i = 0; i < kGrid; ++i)
+    for (int k = 0; k < kGrid; ++k) {
+      const double c = cost(i * step, k * step);
+      if (c < best) {
+        best = c;
+        t1 = i * step;
+        t2 = k * step;
+      }
+    }
+  // Pattern search down to 0.01 deg.
+  for (double h = step / 2; h > 1.7e-4;) {
+    bool moved = false;
+    const std::pair<double, double> moves[] = {{h, 0.0}, {-h, 0.0}, {0.0, h}, {0.0, -h}};
+    for (const auto& [d1, d2] : moves) {
+      const double c = cost(t1 + d1, t2 + d2);
+      if (c < best) {
+        best = c;
+        t1 += d1;
+        t2 += d2;
+        moved = true;
+      }
+    }
+    if (!moved) h /= 2;
+  }
+  HingeFit fit;
+  fit.j1 = axis(p1, t1);
+  fit.j2 = axis(p2, t2);
+  fit.residual_dps = n > 0 ? std::sqrt(best / static_cast<double>(n)) * math::kDegPerRad : 0;
+  return fit;
+}
+
 BodyCalibration calibrate_static(const BodyModel& model,
                                  const std::vector<const NodeSeries*>& nodes, TimeWindow window,
                                  const CalibrationOptions& opt) {
@@ -345,8 +401,8 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
       g1.swap(d1);
       g2.swap(d2);
     }
-    // Start from each segment's principal rate axis (in gait and in
-    // knee or elbow bends the segments turn mostly about their flexion axis).
+    // Each segment's principal rate axis (in gait and in knee or elbow
+    // bends the segments turn mostly about their flexion axis).
     const Vec3 pc1 = principal_axis(g1).first, pc2 = principal_axis(g2).first;
     HingeFit fit;
     if (seg.joint_type == JointType::kAnkle) {
@@ -361,7 +417,11 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
       }
       fit.residual_dps = std::sqrt(e / static_cast<double>(g1.size())) * math::kDegPerRad;
     } else {
-      fit = fit_hinge_axis(g1, g2, pc1, pc2);
+      // Knee, elbow: the flexion axis perpendicular to both long axes (the
+      // static superior axes).
+      const Vec3 y1 = math::rotation_matrix<double>(cal.segments[pi].q_segment_in_sensor).col(1);
+      const Vec3 y2 = math::rotation_matrix<double>(cal.segments[ci].q_segment_in_sensor).col(1);
+      fit = fit_hinge_axis_perpendicular(g1, g2, y1, y2);
     }
     // Relative sign. Knee and elbow: the joint bends one way, so of the four
     // sign pairs the right one gives a flexion (from the segments' tilts

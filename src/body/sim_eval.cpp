@@ -8,10 +8,12 @@
 #include <numbers>
 #include <thread>
 
+#include "mimu/body/joint_heading.hpp"
 #include "mimu/io/recording_writer.hpp"
 #include "mimu/math/units.hpp"
 #include "mimu/sim/node_recording.hpp"
 #include "mimu/sim/scenario.hpp"
+#include "mimu/sim/soft_tissue.hpp"
 
 namespace mimu::body {
 namespace {
@@ -69,7 +71,11 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
   s.functional_window = opt.functional_phase
                             ? TimeWindow{gait.params().initial_rest_s, s.gait_start_s}
                             : TimeWindow{s.full_gait_s, s.full_gait_s + std::min(10.0, opt.walk_s)};
-  const sim::Scenario sc = sim::build_scenario(c);
+  sim::Scenario sc = sim::build_scenario(c);
+  std::vector<sim::SoftTissueWobble> wobble;
+  if (opt.soft_tissue_scale > 0)
+    wobble = sim::add_soft_tissue_wobble(sc, opt.soft_tissue_scale, gait.params().initial_rest_s,
+                                         c.seed);
   const sim::SimOptions so = sim::sim_options(c);
 
   // The sim's node for each model segment.
@@ -100,14 +106,26 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
     ro.use_magnetometer = opt.use_magnetometer;
     s.magnetometer = opt.use_magnetometer;
     s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
-    const Quatd mount = sc.nodes[index[i]].mount;
+    const sim::NodeMount& node = sc.nodes[index[i]];
     const Quatd q_c =
-        math::quat_multiply<double>(math::quat_conjugate<double>(mount), sim_to_isb());
+        math::quat_multiply<double>(math::quat_conjugate<double>(node.mount), sim_to_isb());
     s.truth_segment_in_sensor[i] = q_c;
     s.truth.names[i] = model.segments[i].name;
     auto& q = s.truth.quats[i];
     q.reserve(out.quat.size());
-    for (const auto& qs : out.quat) q.push_back(math::quat_multiply<double>(qs, q_c));
+    for (std::size_t k = 0; k < out.quat.size(); ++k) {
+      // q_sensor = q_segment_sim (x) q_wobble (x) mount: the bone is the
+      // sensor without its mount and without the wobble.
+      Quatd qs = out.quat[k];
+      if (!wobble.empty()) {
+        const double t = static_cast<double>(out.time_ns[k]) * 1e-9;
+        qs = math::quat_multiply<double>(
+            math::quat_multiply<double>(qs, math::quat_conjugate<double>(node.mount)),
+            math::quat_conjugate<double>(wobble[index[i]].at(t).q));
+        qs = math::quat_multiply<double>(qs, node.mount);
+      }
+      q.push_back(math::quat_multiply<double>(qs, q_c));
+    }
   });
   s.truth.rate_hz = s.nodes.front().rate_hz;
   s.truth.time_s = s.nodes.front().time_s;
@@ -140,7 +158,8 @@ SessionEvaluation evaluate_session(const SimSession& s, bool functional) {
   copt.common_heading = s.magnetometer;
   ev.calibration = calibrate_static(s.model, nodes, s.static_window, copt);
   if (functional) calibrate_functional(s.model, nodes, s.functional_window, ev.calibration, copt);
-  const auto est_seg = segment_orientations(s.model, ev.calibration, nodes);
+  auto est_seg = segment_orientations(s.model, ev.calibration, nodes);
+  if (!s.magnetometer) correct_joint_headings(s.model, est_seg);
   ev.estimate = joint_angle_table(s.model, est_seg);
   ev.truth = joint_angle_table(s.model, s.truth);
   const std::size_t from = sample_at(s.nodes.front(), s.full_gait_s);

@@ -136,6 +136,19 @@ HingeFit fit_hinge_axis(const std::vector<Eigen::Vector3d>& g1,
                         const std::vector<Eigen::Vector3d>& g2, const Eigen::Vector3d& s1,
                         const Eigen::Vector3d& s2);
 
+/// The same fit with each axis held perpendicular to its segment's long
+/// axis (y1, y2: unit, in each sensor frame), as the ISB frames define the
+/// flexion axis: one angle per axis about its long axis, searched over a
+/// 3 deg grid of both (the cost's global minimum, not the nearest local one)
+/// and refined. On real gait the free fit is ill-conditioned: it tilts the
+/// axes towards the long axes to absorb the knee's axial rotation and the
+/// soft tissue's slow turning about the long axis (on the qmt recording two
+/// minima 14 deg apart within 0.5 % of residual); held perpendicular, the
+/// minimum is single.
+HingeFit fit_hinge_axis_perpendicular(const std::vector<Eigen::Vector3d>& g1,
+                                      const std::vector<Eigen::Vector3d>& g2,
+                                      const Eigen::Vector3d& y1, const Eigen::Vector3d& y2);
+
 /// Principal axis of a rate series (largest eigenvector of sum g g^T) and its
 /// eigenvalue share.
 std::pair<Eigen::Vector3d, double> principal_axis(const std::vector<Eigen::Vector3d>& g);

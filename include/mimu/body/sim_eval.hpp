@@ -20,6 +20,9 @@ struct SimSessionOptions {
   double internal_rate_hz = 10000.0;
   double walk_s = 20.0;  // seconds of gait after the ramp
   double mount_offset_deg = 20.0;
+  /// Soft-tissue wobble about each segment's long axis (sim/soft_tissue.hpp):
+  /// 1 = the RMS rates of the real qmt recording, 0 = rigid mounts.
+  double soft_tissue_scale = 0.0;
   bool functional_phase = true;
   std::string filter = "robust";
   bool use_magnetometer = true;
@@ -34,7 +37,9 @@ struct SimSession {
   bool magnetometer = true;               // fused in 9D
   std::vector<io::Recording> recordings;  // raw readings, model order
   std::vector<sensor::NodeCalibration> sensor_calibrations;
-  SegmentOrientationTable truth;               // true segment orientations (ISB frames)
+  /// True segment orientations (ISB frames): the bones', without the
+  /// soft-tissue wobble of the sensors on them.
+  SegmentOrientationTable truth;
   std::vector<Quatd> truth_segment_in_sensor;  // per segment
   std::vector<sim::LegAngles> analytic_right;  // the gait model's own angles per sample
 };
@@ -67,7 +72,9 @@ struct SessionEvaluation {
 };
 
 /// Calibrates (static; with `functional` also the functional movements) and
-/// scores the joint angles over the gait after its ramp.
+/// scores the joint angles over the gait after its ramp. In 6D (the session
+/// fused without magnetometer) the segments' headings are corrected from the
+/// knee and ankle axes as `mimu body angles` does (joint_heading.hpp).
 SessionEvaluation evaluate_session(const SimSession& s, bool functional);
 
 }  // namespace mimu::body
