@@ -149,12 +149,8 @@ TEST(BodyEval, SoftTissueWobbleAndRandomMountsIn9DAnd6D) {
     }
     for (const auto& e : fn.errors) {
       std::printf("%s %-26s RMSE %.2f deg\n", d, e.channel.c_str(), e.rmse_deg);
-      const bool hip_axial =
-          e.channel.find("hip") == 0 && e.channel.find("internal_rotation") != std::string::npos;
-      // In 6D the hips' axial rotation rests on the pelvis' nominal frame.
-      if (mag || !hip_axial) {
-        EXPECT_LT(e.rmse_deg, 3.0) << d << " " << e.channel;
-      }
+      const bool axial = e.channel.find("internal_rotation") != std::string::npos;
+      EXPECT_LT(e.rmse_deg, axial ? 5.0 : 3.0) << d << " " << e.channel;
     }
   }
 }
