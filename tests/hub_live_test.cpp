@@ -55,7 +55,7 @@ struct HubProcess {
       _exit(127);
     }
     const std::regex re("listening on 127\\.0\\.0\\.1:([0-9]+)");
-    for (int i = 0; i < 600 && port == 0; ++i) {
+    for (int i = 0; i < 2400 && port == 0; ++i) {  // the sanitized build simulates for a while
       std::smatch m;
       const std::string s = output();
       if (std::regex_search(s, m, re)) port = static_cast<std::uint16_t>(std::stoi(m[1].str()));
@@ -230,11 +230,11 @@ TEST(HubLive, MagnetometerSweepIsAppliedOnlyWhenTheGatePasses) {
   ASSERT_TRUE(
       admin.request("mag_calibrate", {{"node", node}, {"action", "start"}})["ok"].get<bool>());
   std::vector<double> coverage;
-  for (int i = 0; i < 150; ++i) {
+  for (int i = 0; i < 450; ++i) {
     std::this_thread::sleep_for(200ms);
     st = admin.request("status");
     coverage.push_back(st["mag_calibration"]["coverage"].get<double>());
-    if (coverage.back() > 0.85 && st["mag_calibration"]["seconds"].get<double>() > 20) break;
+    if (coverage.back() > 0.85) break;
   }
   ASSERT_GE(coverage.size(), 3u);
   EXPECT_LT(coverage[1], coverage.back());

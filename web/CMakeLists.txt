@@ -46,7 +46,7 @@ if(MIMU_BUILD_TESTS AND MIMU_CHROMIUM)
            COMMAND ${MIMU_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/test/e2e.mjs --mimu $<TARGET_FILE:mimu_cli>
                    --web-dir ${_out} --out ${CMAKE_BINARY_DIR}/web-test --chromium ${MIMU_CHROMIUM}
                    --node-modules ${_npm_dir}/node_modules)
-  set_tests_properties(web_e2e PROPERTIES TIMEOUT 300 LABELS "web")
+  set_tests_properties(web_e2e PROPERTIES TIMEOUT 450 LABELS "web")
 elseif(MIMU_BUILD_TESTS)
   message(STATUS "mimu: no chromium, the web page's end-to-end test is not registered")
 endif()

@@ -82,6 +82,10 @@ void SimChainSource::cue_node(std::size_t node, const std::string& cue) {
     c.rate_hz = kBaseRateHz;
     c.seed = seed_ + 1000;
     c.calibrated = true;
+    // Swept where the sweep is meant to be made: a uniform field, away
+    // from the building's steel.
+    c.field_variation_ut = 0;
+    c.building_sources = 0;
     const sim::Scenario sc = sim::build_scenario(c);
     sim::NodeOutput out = sim::simulate_node(sc, 0, sim::sim_options(c));
     sweep.gyr = std::move(out.gyr);
