@@ -61,26 +61,39 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
     state_.push_back(st);
   }
   loop_from_ = static_cast<std::size_t>(loop_from_s * kBaseRateHz);
+  // The hand-held sweep is simulated beside the running chain, ready for
+  // the first cue_node("sweep").
+  sweep_thread_ = std::thread([this] { sweep_ = simulate_sweep(seed_); });
   rest_to_ = static_cast<std::size_t>(std::min(c.gait.initial_rest_s, loop_from_s) * kBaseRateHz);
 }
 
 void SimChainSource::cue_node(std::size_t node, const std::string& cue) {
   if (node >= state_.size()) throw std::out_of_range("sim chain: no node " + std::to_string(node));
   if (cue != "sweep" && cue != "stop") return;
-  bool need = false;
   {
-    std::lock_guard lock(fault_mutex_);
-    need = cue == "sweep" && sweep_.gyr.empty();
+    std::lock_guard join(sweep_join_mutex_);
+    if (sweep_thread_.joinable()) sweep_thread_.join();  // done long before, but for a quick cue
   }
+  std::lock_guard lock(fault_mutex_);
+  state_[node].sweeping = cue == "sweep" && !sweep_.gyr.empty();
+  state_[node].sweep_index = 0;
+}
+
+SimChainSource::~SimChainSource() {
+  if (sweep_thread_.joinable()) sweep_thread_.join();
+}
+
+SimChainSource::Segment SimChainSource::simulate_sweep(std::uint64_t seed) {
   Segment sweep;
-  if (need) {
+  try {
     // Error-free readings (only noise): the node's own S and b are put on
     // them as it plays, so the sweep is seen through the node's sensor.
     sim::ScenarioConfig c = sim::default_config("magsweep");
     c.nodes = 1;
     c.duration_s = 60.0;
     c.rate_hz = kBaseRateHz;
-    c.seed = seed_ + 1000;
+    c.seed = seed + 1000;
+    c.internal_rate_hz = 4000;  // the sensor model's own rate; 4 x the node rate is enough
     c.calibrated = true;
     // Swept where the sweep is meant to be made: a uniform field, away
     // from the building's steel.
@@ -92,11 +105,10 @@ void SimChainSource::cue_node(std::size_t node, const std::string& cue) {
     sweep.acc = std::move(out.acc);
     sweep.mag = std::move(out.mag);
     sweep.quat = std::move(out.quat);
+  } catch (const std::exception&) {
+    sweep = Segment{};  // no sweep: the cue is then ignored
   }
-  std::lock_guard lock(fault_mutex_);
-  if (need && sweep_.gyr.empty()) sweep_ = std::move(sweep);
-  state_[node].sweeping = cue == "sweep";
-  state_[node].sweep_index = 0;
+  return sweep;
 }
 
 void SimChainSource::cue_subject(const std::string& cue) {

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "mimu/hub/acquisition/node_source.hpp"
@@ -33,6 +34,7 @@ class SimChainSource : public NodeSource {
   /// Throws std::invalid_argument for a bad option.
   explicit SimChainSource(const SimChainOptions& opt);
 
+  ~SimChainSource() override;
   std::vector<NodeInfo> nodes() const override { return info_; }
   bool supports_rate(double hz) const override;
   void set_rate(double hz) override;
@@ -57,8 +59,8 @@ class SimChainSource : public NodeSource {
   /// (sim/mag_sweep.hpp, "sweep") or straps it back on ("stop"): while
   /// sweeping the node plays the simulator's magsweep motion read through
   /// the node's own sensor errors (raw = S true + b, Eq. 1-3). The sweep is
-  /// simulated at the first cue (about a second). Throws std::out_of_range
-  /// for a bad node.
+  /// simulated on a thread from construction; the first cue waits for it.
+  /// Throws std::out_of_range for a bad node.
   void cue_node(std::size_t node, const std::string& cue);
 
   static constexpr double kBaseRateHz = 1000.0;
@@ -84,7 +86,10 @@ class SimChainSource : public NodeSource {
   };
 
   std::vector<Segment> segments_;
-  Segment sweep_;  // error-free sweep readings, simulated at the first cue_node
+  static Segment simulate_sweep(std::uint64_t seed);
+  Segment sweep_;  // error-free sweep readings; written by sweep_thread_ only until it is joined
+  std::thread sweep_thread_;
+  std::mutex sweep_join_mutex_;
   std::uint64_t seed_ = 1;
   std::vector<NodeInfo> info_;
   std::vector<NodeState> state_;
