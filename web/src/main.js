@@ -242,11 +242,11 @@ function buildPlots() {
   $('plots').innerHTML = '';
   plots = [];
   const s = (labels) => labels.map((label, i) => ({ label, stroke: ['#ff6b6b', '#3ecf8e', '#4fb3ff', '#ffd166'][i], width: 1.5 }));
-  makePlot('orientation (quaternion, sensor→ENU)', s(['w', 'x', 'y', 'z']), () => [hist.t, ...hist.q], { scales: { y: { range: [-1, 1] } }, ylabel: 'component (unit quaternion)' });
+  makePlot('orientation (quaternion, sensor→ENU)', s(['w', 'x', 'y', 'z']), () => [hist.t, ...hist.q], { scales: { y: { range: [-1, 1] } }, ylabel: 'q (unit)' });
   if (hasImu) {
-    makePlot('gyroscope (rad/s)', s(['x', 'y', 'z']), () => [hist.t, ...hist.gyr], { ylabel: 'angular rate (rad/s)' });
-    makePlot('accelerometer (m/s²)', s(['x', 'y', 'z']), () => [hist.t, ...hist.acc], { ylabel: 'specific force (m/s²)' });
-    makePlot('magnetometer (µT)', s(['x', 'y', 'z']), () => [hist.t, ...hist.mag], { ylabel: 'magnetic field (µT)' });
+    makePlot('gyroscope (rad/s)', s(['x', 'y', 'z']), () => [hist.t, ...hist.gyr], { ylabel: 'ω (rad/s)' });
+    makePlot('accelerometer (m/s²)', s(['x', 'y', 'z']), () => [hist.t, ...hist.acc], { ylabel: 'a (m/s²)' });
+    makePlot('magnetometer (µT)', s(['x', 'y', 'z']), () => [hist.t, ...hist.mag], { ylabel: 'B (µT)' });
   }
   if (hasFlags) {
     // One row per flag: a bar at row k while flag k is set, nothing while clear.
@@ -254,7 +254,7 @@ function buildPlots() {
     makePlot('filter flags', series, () => [hist.t, ...hist.flags], {
       height: 300,
       legend: false,
-      ylabel: 'flag (set while drawn)',
+      ylabel: 'flag',
       scales: { y: { range: [-0.6, FLAG_NAMES.length - 0.4] } },
       yaxis: { splits: () => FLAG_NAMES.map((_, k) => k), values: (_, v) => v.map((k) => FLAG_NAMES[k] ?? ''), size: 115 },
     });
