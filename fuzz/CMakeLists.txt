@@ -43,7 +43,8 @@ set(_session_src
     ${PROJECT_SOURCE_DIR}/src/hub/server/protocol.cpp
     ${PROJECT_SOURCE_DIR}/src/hub/server/hub_control.cpp)
 set(_session_libs mimu_hub mimu_hub_server mimu_hub_recording mimu_hub_plugins
-    mimu_hub_acquisition mimu_hub_devices mimu_eval mimu_sim mimu_io mimu_config)
+    mimu_hub_acquisition mimu_hub_devices mimu_body mimu_calib mimu_eval mimu_sim mimu_io
+    mimu_config)
 set(_session_archives "")
 foreach(l ${_session_libs})
   list(APPEND _session_archives $<TARGET_FILE:${l}>)
