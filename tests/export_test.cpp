@@ -205,11 +205,16 @@ TEST(PlotCommand, DrawsOrientationErrorAndAllanFigures) {
     }
   }
   const std::string orientation = slurp(dir / "orientation.svg");
-  std::size_t insets = 0;
+  // The errors sit in one panel of their own beneath the three angles, one
+  // line per ZXY angle, not in insets over the curves.
+  std::size_t error_axes = 0;
   for (std::size_t at = orientation.find("error (deg)"); at != std::string::npos;
        at = orientation.find("error (deg)", at + 1))
-    ++insets;
-  EXPECT_EQ(insets, 3u);  // one inset per ZXY angle
+    ++error_axes;
+  EXPECT_EQ(error_axes, 1u);
+  EXPECT_NE(orientation.find("error (filter - reference)"), std::string::npos);
+  for (const char* angle : {">yaw<", ">pitch<", ">roll<"})
+    EXPECT_NE(orientation.find(angle), std::string::npos) << angle;
   EXPECT_NE(slurp(dir / "error.svg").find("stationary_magnet (counted)"), std::string::npos);
 
   const fs::path log = dir / "static.hdf5";
