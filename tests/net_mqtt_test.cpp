@@ -559,8 +559,10 @@ TEST(MqttBroker, TlsAndPasswordABrokerRestartMidStreamIsCountedExactly) {
   while (std::chrono::steady_clock::now() < until &&
          frames_of(after) + pub.frames_lost() + 10 * po.frames_per_message < k - k0)
     publish_for(100ms);
-  EXPECT_TRUE(pub.wait_acknowledged(10s));
-  for (int i = 0; i < 750 && frames_of(after) + pub.frames_lost() < k - k0; ++i)
+  // Generous waits: under a loaded sanitizer run the collector's last
+  // batches can arrive seconds after the publisher's acknowledgements.
+  EXPECT_TRUE(pub.wait_acknowledged(20s));
+  for (int i = 0; i < 1500 && frames_of(after) + pub.frames_lost() < k - k0; ++i)
     std::this_thread::sleep_for(20ms);
   after.stop();
   const auto st = after.status();

@@ -61,21 +61,26 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
     state_.push_back(st);
   }
   loop_from_ = static_cast<std::size_t>(loop_from_s * kBaseRateHz);
-  // The hand-held sweep is simulated beside the running chain, ready for
-  // the first cue_node("sweep").
-  sweep_thread_ = std::thread([this] { sweep_ = simulate_sweep(seed_); });
   rest_to_ = static_cast<std::size_t>(std::min(c.gait.initial_rest_s, loop_from_s) * kBaseRateHz);
 }
 
 void SimChainSource::cue_node(std::size_t node, const std::string& cue) {
   if (node >= state_.size()) throw std::out_of_range("sim chain: no node " + std::to_string(node));
   if (cue != "sweep" && cue != "stop") return;
+  // The hand-held sweep is simulated on a thread at the first cue, so that
+  // neither the hub's start (nor its CPU while idle) nor the request waits
+  // for it; until it is ready the swept node reports no sample (it is in the
+  // owner's hand, not yet sweeping), so no gait sample enters the sweep.
   {
-    std::lock_guard join(sweep_join_mutex_);
-    if (sweep_thread_.joinable()) sweep_thread_.join();  // done long before, but for a quick cue
+    std::lock_guard start(sweep_start_mutex_);
+    if (cue == "sweep" && !sweep_thread_.joinable())
+      sweep_thread_ = std::thread([this] {
+        sweep_ = simulate_sweep(seed_);
+        sweep_ready_.store(true, std::memory_order_release);
+      });
   }
   std::lock_guard lock(fault_mutex_);
-  state_[node].sweeping = cue == "sweep" && !sweep_.gyr.empty();
+  state_[node].sweeping = cue == "sweep";
   state_[node].sweep_index = 0;
 }
 
@@ -183,7 +188,11 @@ bool SimChainSource::read_tick(std::uint64_t, std::vector<RawNodeSample>& out) {
     r.has_mag = !std::isnan(seg.mag[k].x());
     r.mag = r.has_mag ? seg.mag[k] : Eigen::Vector3d::Zero();
     r.status = NodeStatus::kOk;
-    if (st.sweeping && !sweep_.gyr.empty()) {
+    if (st.sweeping && !sweep_ready_.load(std::memory_order_acquire)) {
+      r.status = NodeStatus::kMissing;
+      r.gyr = r.acc = r.mag = Eigen::Vector3d::Zero();
+      r.has_mag = false;
+    } else if (st.sweeping && !sweep_.gyr.empty()) {
       const std::size_t j = st.sweep_index % sweep_.gyr.size();
       st.sweep_index += static_cast<std::size_t>(std::llround(step));
       const sensor::NodeCalibration& c = seg.calibration;

@@ -59,7 +59,8 @@ class SimChainSource : public NodeSource {
   /// (sim/mag_sweep.hpp, "sweep") or straps it back on ("stop"): while
   /// sweeping the node plays the simulator's magsweep motion read through
   /// the node's own sensor errors (raw = S true + b, Eq. 1-3). The sweep is
-  /// simulated on a thread from construction; the first cue waits for it.
+  /// simulated on a thread at the first "sweep" cue; until it is ready the
+  /// node reports no sample.
   /// Throws std::out_of_range for a bad node.
   void cue_node(std::size_t node, const std::string& cue);
 
@@ -87,9 +88,10 @@ class SimChainSource : public NodeSource {
 
   std::vector<Segment> segments_;
   static Segment simulate_sweep(std::uint64_t seed);
-  Segment sweep_;  // error-free sweep readings; written by sweep_thread_ only until it is joined
-  std::thread sweep_thread_;
-  std::mutex sweep_join_mutex_;
+  Segment sweep_;  // error-free sweep readings; read only once sweep_ready_
+  std::atomic<bool> sweep_ready_{false};
+  std::thread sweep_thread_;  // started by the first "sweep" cue
+  std::mutex sweep_start_mutex_;
   std::uint64_t seed_ = 1;
   std::vector<NodeInfo> info_;
   std::vector<NodeState> state_;
