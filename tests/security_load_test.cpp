@@ -33,6 +33,7 @@
 #include <thread>
 #include <vector>
 
+#include "helpers/raw_socket.hpp"
 #include "mimu/hub/acquisition/pipeline.hpp"
 #include "mimu/hub/server/hub_client.hpp"
 #include "mimu/hub/server/protocol.hpp"
@@ -61,27 +62,8 @@ long rss_kb(pid_t pid) {
   return -1;
 }
 
-int connect_to(std::uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(port);
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
-void send_all(int fd, const std::string& s) {
-  std::size_t off = 0;
-  while (off < s.size()) {
-    const ssize_t n = ::send(fd, s.data() + off, s.size() - off, MSG_NOSIGNAL);
-    if (n <= 0) return;
-    off += static_cast<std::size_t>(n);
-  }
-}
+using mimu::test::connect_to;
+using mimu::test::send_all;
 
 std::string hello_msg() {
   return proto::encode_message(proto::MsgType::kHello,

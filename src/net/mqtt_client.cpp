@@ -270,9 +270,14 @@ void MqttClient::publish(const std::string& topic, std::span<const std::uint8_t>
                          bool retain) {
   const int rc = mosquitto_publish(mosq_, nullptr, topic.c_str(), static_cast<int>(payload.size()),
                                    payload.data(), qos, retain);
-  // Without a connection libmosquitto still keeps a QoS 1 or 2 message and
-  // sends it once it has reconnected: that message is published, not lost.
-  if (rc != MOSQ_ERR_SUCCESS && !(rc == MOSQ_ERR_NO_CONN && qos > 0))
+  // A QoS 1 or 2 message is queued before libmosquitto tries the socket, so
+  // when the connection is down or drops during the write (no connection,
+  // connection lost, a socket or TLS error) it is still sent once the client
+  // has reconnected: that message is published, not lost. Only the errors
+  // raised before queueing (invalid topic, size, memory) lose it.
+  const bool queued = qos > 0 && (rc == MOSQ_ERR_NO_CONN || rc == MOSQ_ERR_CONN_LOST ||
+                                  rc == MOSQ_ERR_ERRNO || rc == MOSQ_ERR_TLS);
+  if (rc != MOSQ_ERR_SUCCESS && !queued)
     throw MqttError(fmt::format("MQTT broker {}: publish to '{}' failed ({})", broker_.to_string(),
                                 topic, mosquitto_strerror(rc)));
   // QoS 0 messages get the publish callback too, once written to the socket.
