@@ -104,7 +104,7 @@ std::string panel_commands(const Panel& p, std::size_t& index) {
 /// The plot area of every panel spans the same screen columns, whatever the
 /// width of its tic labels or key: stacked panels line up (the key sits in the
 /// right margin).
-constexpr const char* kPanelMargins = "set lmargin at screen 0.075\nset rmargin at screen 0.80\n";
+constexpr const char* kPanelMargins = "set lmargin at screen 0.075\nset rmargin at screen 0.72\n";
 
 bool has_insets(const Figure& fig) {
   for (const auto& p : fig.panels)
