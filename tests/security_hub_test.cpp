@@ -502,6 +502,36 @@ TEST(SecurityHub, BrowserPagesElsewhereGetNothing) {
   expect_serving(hub);
 }
 
+namespace {
+
+/// One control request on a protocol connection that said hello; its reply
+/// (null when none came within 5 s). Other messages are skipped.
+json request(int fd, std::string& in, int id, const std::string& op, json body = json::object()) {
+  body["id"] = id;
+  body["op"] = op;
+  send_all(fd, proto::encode_message(proto::MsgType::kRequest, body.dump()));
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < until) {
+    in += read_some(fd, 50ms);
+    std::string_view rest = in;
+    for (;;) {
+      const auto r = proto::decode_message(rest, proto::kMaxHubMessage);
+      if (r.status != proto::DecodeResult::Status::kMessage) break;
+      rest.remove_prefix(r.consumed);
+      if (r.message.type != proto::MsgType::kReply) continue;
+      const json j = json::parse(r.message.payload);
+      if (j.value("id", 0) == id) {
+        in.erase(0, in.size() - rest.size());
+        return j;
+      }
+    }
+    in.erase(0, in.size() - rest.size());
+  }
+  return json();
+}
+
+}  // namespace
+
 // record_start: no control characters, never over an existing file, never
 // through a symlink.
 TEST(SecurityHub, RecordStartNeverOverwritesOrFollowsLinks) {
@@ -517,26 +547,7 @@ TEST(SecurityHub, RecordStartNeverOverwritesOrFollowsLinks) {
   int id = 10;
   std::string in;
   const auto ask = [&](const std::string& file_json) {
-    send_all(fd, proto::encode_message(proto::MsgType::kRequest,
-                                       R"({"id":)" + std::to_string(++id) +
-                                           R"(,"op":"record_start","file":)" + file_json + "}"));
-    const auto until = std::chrono::steady_clock::now() + 3s;
-    while (std::chrono::steady_clock::now() < until) {
-      in += read_some(fd, 50ms);
-      std::string_view rest = in;
-      for (;;) {
-        const auto r = proto::decode_message(rest, proto::kMaxHubMessage);
-        if (r.status != proto::DecodeResult::Status::kMessage) break;
-        rest.remove_prefix(r.consumed);
-        if (r.message.type != proto::MsgType::kReply) continue;
-        const json j = json::parse(r.message.payload);
-        if (j.value("id", 0) == id) {
-          in.erase(0, in.size() - rest.size());
-          return j;
-        }
-      }
-    }
-    return json();
+    return request(fd, in, ++id, "record_start", {{"file", json::parse(file_json)}});
   };
 
   for (const std::string f : {R"("keep.csv\u0000.csv")", R"("a\nb.csv")", R"("keep.csv")",
@@ -602,36 +613,6 @@ TEST(SecurityHub, BadQueryNumbersAndUnknownConfigKeysAreRefused) {
   EXPECT_NE(r.find("'rte'"), std::string::npos) << r;
   expect_serving(hub);
 }
-
-namespace {
-
-/// One control request on a protocol connection that said hello; its reply
-/// (null when none came within 5 s). Other messages are skipped.
-json request(int fd, std::string& in, int id, const std::string& op, json body = json::object()) {
-  body["id"] = id;
-  body["op"] = op;
-  send_all(fd, proto::encode_message(proto::MsgType::kRequest, body.dump()));
-  const auto until = std::chrono::steady_clock::now() + 5s;
-  while (std::chrono::steady_clock::now() < until) {
-    in += read_some(fd, 50ms);
-    std::string_view rest = in;
-    for (;;) {
-      const auto r = proto::decode_message(rest, proto::kMaxHubMessage);
-      if (r.status != proto::DecodeResult::Status::kMessage) break;
-      rest.remove_prefix(r.consumed);
-      if (r.message.type != proto::MsgType::kReply) continue;
-      const json j = json::parse(r.message.payload);
-      if (j.value("id", 0) == id) {
-        in.erase(0, in.size() - rest.size());
-        return j;
-      }
-    }
-    in.erase(0, in.size() - rest.size());
-  }
-  return json();
-}
-
-}  // namespace
 
 // Plugins run in processes of their own: one that segfaults and one that
 // hangs in on_frame, loaded while the hub records, are counted and started
