@@ -194,6 +194,48 @@ double heading_left_at_tau(const fusion::RobustParams& p, double rate) {
 /// decays as exp(-t / tau_mag) at 100, 286 and 1000 Hz alike. With the bias
 /// estimate on, the heading corrections also feed the bias (a faster, PI-like
 /// response), still the same at every rate.
+/// The per-step low-pass coefficient is 1 - exp(-dt / tau) for every step,
+/// also when the step changes every sample (nanosecond-rounded timestamps,
+/// a jittery clock) and across its series/library boundary.
+TEST(Robust, LowPassCoefficientIsExactForEveryStep) {
+  for (const double tau : {0.05, 0.5, 3.0, 30.0}) {
+    fusion::detail::LowPassCoefficient<double> a(tau);
+    for (const double dt0 : {1e-4, 1e-3, 3.5e-3, 0.01, 0.05, 0.2, 1.0}) {
+      for (const double dt : {dt0, dt0 + 1e-9, dt0, dt0 * 1.3, dt0 - 1e-9, tau * 0.05}) {
+        const double exact = -std::expm1(-dt / tau);
+        EXPECT_NEAR(a(dt), exact, 1e-15 * exact) << "tau " << tau << " dt " << dt;
+      }
+    }
+  }
+}
+
+/// The second-order Butterworth low-pass of the accelerometer holds its input
+/// over each step (zero-order hold) and is discretised exactly, so its step
+/// response at the sample times is the continuous one,
+/// 1 - e^(-t/tau) (cos(t/tau) + sin(t/tau)), whatever the steps: steady,
+/// alternating by a nanosecond, or jittering by 20 %.
+TEST(Robust, ButterworthStepResponseIsTheContinuousOneAtAnySteps) {
+  const double tau = 3.0;
+  for (const int pattern : {0, 1, 2}) {
+    fusion::detail::ButterworthLowPass<double> lp(tau);
+    fusion::detail::ButterworthState<double> st;
+    const Vec3d u(1.0, -2.0, 9.81);
+    double t = 0, worst = 0;
+    for (int i = 0; i < 20000; ++i) {
+      double dt = 1e-3;
+      if (pattern == 1) dt += (i % 2) * 1e-9;
+      if (pattern == 2) dt *= 1.0 + 0.2 * std::sin(0.37 * i);
+      lp.update(st, u, dt);
+      t += dt;
+      const double x = t / tau;
+      const double y = 1.0 - std::exp(-x) * (std::cos(x) + std::sin(x));
+      worst = std::max(worst, (st.y - y * u).cwiseAbs().maxCoeff() / u.norm());
+    }
+    EXPECT_GT(t, 3 * tau);
+    EXPECT_LT(worst, 1e-12) << "pattern " << pattern;
+  }
+}
+
 TEST(Robust, TimeConstantsAreRateIndependent) {
   fusion::RobustParams p;
   p.tau_mag = 2.0;

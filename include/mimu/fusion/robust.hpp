@@ -42,9 +42,13 @@
 //     set from 100 Hz to 1 kHz and over jittery timestamps.
 //   - The in-motion bias measurement reads the bias off the low-passed
 //     inclination and (optionally) heading corrections through the
-//     low-passed rotation, as a 3-state Kalman update; its Kalman step runs
-//     at a fixed ~100 Hz whatever the sample rate.
-//   - Magnetic rejection: norm and dip thresholds as in VQF, an optional
+//     low-passed rotation, as a 3-state Kalman update. All of the bias
+//     work but summing each step's correction runs once per 0.1 s of time
+//     (10 Hz whatever the sample rate: the same cost per second at 100 Hz
+//     and 1 kHz), on the corrections summed over that time.
+//   - Magnetic rejection: norm and dip thresholds as in VQF (the dip kept
+//     as its cosine and sine and compared by a dot product, no arctangent
+//     per sample), an optional
 //     heading-innovation check, an optional heading time constant that grows
 //     smoothly with the field's deviation from the reference
 //     (mag_confidence_*), the reference following accepted samples with its
@@ -153,10 +157,12 @@ struct RobustState {
   T heading_offset = 0;          // rad: delta, the rotation I -> ENU about the vertical
   T inclination_correction = 0;  // rad: size of this step's inclination correction
   T heading_innovation = 0;      // rad: last magnetometer azimuth minus delta
-  T mag_norm = 0;                // |m| of the last magnetometer sample
-  T mag_dip = 0;                 // rad, dip of the last sample (negative: field points down)
-  T mag_ref_norm = 0;            // learned reference
-  T mag_ref_dip = 0;             // rad
+  // Dips are kept as cosine and sine (the cosine is >= 0: a dip lies within
+  // +-90 deg), so that comparing and low-passing them needs no arctangent.
+  T mag_norm = 0;                      // |m| of the last magnetometer sample
+  T mag_dip_cos = 1, mag_dip_sin = 0;  // of its dip (negative sine: field points down)
+  T mag_ref_norm = 0;                  // learned reference
+  T mag_ref_dip_cos = 1, mag_ref_dip_sin = 0;
   bool mag_ref_valid = false;
   bool mag_disturbed = false;
   T mag_disturbed_duration = 0;          // s
@@ -177,36 +183,63 @@ struct RobustState {
   detail::ButterworthState<T> acc_bw;
   math::Vec3<T> gyr_rest_lp = math::Vec3<T>::Zero(), acc_rest_lp = math::Vec3<T>::Zero();
   math::Vec3<T> corr_lp = math::Vec3<T>::Zero();
+  math::Vec3<T> corr_sum = math::Vec3<T>::Zero();  // corrections since the last bias step, rad
+  bool corr_heading = false;                       // a heading correction among them
   math::Mat3<T> r_lp = math::Mat3<T>::Identity(), bias_p = math::Mat3<T>::Identity();
-  math::Mat3<T> r_ig = math::Mat3<T>::Identity();
+  Quat<T> q_ig = math::identity_quat<T>();  // sensor -> I
   bool heading_set = false;
   T fast_left = 0, since_mag = 0, since_start = 0, start_wait = 0;
-  T cand_norm = 0, cand_dip = 0;
+  T cand_norm = 0, cand_dip_cos = 1, cand_dip_sin = 0;
   bool cand_valid = false;
   T bias_elapsed = 0;
+  math::Vec3<T> mag_sum = math::Vec3<T>::Zero();  // fields in I since the last heading step
+  std::uint32_t mag_count = 0;
+  std::uint32_t mag_flags = 0;  // kFlagMag* of the last heading step
   bool seeded_reference = false;
 };
 
 namespace detail {
 /// First-order low-pass coefficient 1 - exp(-dt / tau) for one time
 /// constant: exact at any rate, so a time constant means the same at 100 Hz
-/// and 1 kHz. Cached for the last dt, as a steady clock repeats its step.
+/// and 1 kHz. Cached for the last two steps: a steady clock repeats its
+/// step, and timestamps rounded to the nanosecond alternate between two;
+/// a jittery clock changes dt every sample, so small dt / tau take the
+/// series instead of expm1.
 template <typename T>
 class LowPassCoefficient {
  public:
-  explicit LowPassCoefficient(double tau = 0) : tau_(T(tau)) {}
+  explicit LowPassCoefficient(double tau = 0)
+      : tau_(T(tau)), inv_tau_(tau > 0 ? T(1.0 / tau) : T(0)) {}
   T operator()(T dt) {
-    if (dt != dt_) {
-      dt_ = dt;
-      a_ = tau_ > T(0) ? -std::expm1(-dt / tau_) : T(1);
+    if (dt == dt_[cur_]) return a_[cur_];
+    cur_ ^= 1;
+    if (dt != dt_[cur_]) {
+      dt_[cur_] = dt;
+      a_[cur_] = tau_ > T(0) ? one_minus_exp(dt * inv_tau_) : T(1);
     }
-    return a_;
+    return a_[cur_];
+  }
+  /// 1 - exp(-x). Below x = 0.05 (dt = tau / 20) the series to x^8, whose
+  /// relative truncation error x^8 / 9! is 1e-16, at double rounding.
+  static T one_minus_exp(T x) {
+    if (!(x < T(0.05))) return -std::expm1(-x);
+    // Horner form; reciprocals as constants (a division by a constant is
+    // not turned into a multiplication for floating point).
+    T r = T(1) - x * T(1.0 / 8);
+    r = T(1) - x * T(1.0 / 7) * r;
+    r = T(1) - x * T(1.0 / 6) * r;
+    r = T(1) - x * T(1.0 / 5) * r;
+    r = T(1) - x * T(1.0 / 4) * r;
+    r = T(1) - x * T(1.0 / 3) * r;
+    r = T(1) - x * T(1.0 / 2) * r;
+    return x * r;
   }
 
  private:
-  T tau_;
-  T dt_ = T(-1);
-  T a_ = T(1);
+  T tau_, inv_tau_;
+  T dt_[2] = {T(-1), T(-1)};
+  T a_[2] = {T(1), T(1)};
+  int cur_ = 0;
 };
 
 /// Coefficients of a second-order Butterworth low-pass (damping 1/sqrt(2))
@@ -226,36 +259,73 @@ class ButterworthLowPass {
   explicit ButterworthLowPass(double tau = 0) : tau_(tau) {}
   /// One step of the filter whose state is st (kept by the caller).
   void update(ButterworthState<T>& st, const Vec3& u, T dt) {
-    if (dt != dt_) coefficients(dt);
-    const Vec3 e = u - st.y;
-    const Vec3 dy = c_y_e_ * e + c_y_v_ * st.v;
-    st.v += c_v_e_ * e - c_v_v_ * st.v;
-    st.y += dy;
+    // Two cached steps: timestamps rounded to the nanosecond alternate
+    // between two steps on a steady clock.
+    if (dt != k_[cur_].dt) {
+      cur_ ^= 1;
+      if (dt != k_[cur_].dt) coefficients(dt, k_[cur_]);
+    }
+    const Coefficients& k = k_[cur_];
+    for (int i = 0; i < 3; ++i) {
+      const T e = u[i] - st.y[i], v = st.v[i];
+      st.y[i] += k.c_y_e * e + k.c_y_v * v;
+      st.v[i] += k.c_v_e * e - k.c_v_v * v;
+    }
   }
 
  private:
-  void coefficients(T dt) {
-    dt_ = dt;
+  struct Coefficients {
+    T dt = T(-1);
+    T c_y_e = 1, c_y_v = 0, c_v_e = 0, c_v_v = 1;
+  };
+  void coefficients(T dt, Coefficients& k) const {
+    k.dt = dt;
     if (!(tau_ > 0)) {  // no filtering
-      c_y_e_ = T(1);
-      c_y_v_ = c_v_e_ = T(0);
-      c_v_v_ = T(1);
+      k.c_y_e = T(1);
+      k.c_y_v = k.c_v_e = T(0);
+      k.c_v_v = T(1);
       return;
     }
     // x = [y - u, y'], x' = A x with A = [[0, 1], [-w^2, -2 zeta w]];
     // exp(A t) for zeta = 1/sqrt(2): sigma = w_d = w / sqrt(2).
     const double w = std::sqrt(2.0) / tau_, s = w / std::sqrt(2.0), t = double(dt);
-    const double e = std::exp(-s * t), c = std::cos(s * t), sn = std::sin(s * t);
-    const double p00 = e * (c + sn), p01 = e * sn / s, p10 = -e * (w * w / s) * sn,
-                 p11 = e * (c - sn);
-    c_y_e_ = T(1.0 - p00);  // y_new = y + (1 - p00) (u - y) + p01 y'
-    c_y_v_ = T(p01);
-    c_v_e_ = T(-p10);  // y'_new = y' - p10 (u - y) - (1 - p11) y'
-    c_v_v_ = T(1.0 - p11);
+    double ec = 1, es = 0;  // e^-st cos(st), e^-st sin(st)
+    damped_cos_sin(s * t, ec, es);
+    const double p00 = ec + es, p01 = es / s, p10 = -(w * w / s) * es, p11 = ec - es;
+    k.c_y_e = T(1.0 - p00);  // y_new = y + (1 - p00) (u - y) + p01 y'
+    k.c_y_v = T(p01);
+    k.c_v_e = T(-p10);  // y'_new = y' - p10 (u - y) - (1 - p11) y'
+    k.c_v_v = T(1.0 - p11);
+  }
+  /// e^-x cos(x) and e^-x sin(x), the real and imaginary parts of e^z for
+  /// z = (-1 + i) x. For small x (a step far below tau; dt changes every
+  /// sample with nanosecond-rounded timestamps or a jittery clock) the
+  /// series of e^z to z^7, error |z|^8 / 8! < 1e-19 for x < 0.01, instead
+  /// of three library calls.
+  static void damped_cos_sin(double x, double& ec, double& es) {
+    if (!(x < 0.01)) {
+      const double e = std::exp(-x);
+      ec = e * std::cos(x);
+      es = e * std::sin(x);
+      return;
+    }
+    // Horner in complex arithmetic: r = 1 + (z / k) r, from k = 7 down to
+    // 1; (z / k) r = (x / k) (-1 + i) (re + i im).
+    static constexpr double kInv[8] = {0,       1.0,     1.0 / 2, 1.0 / 3,
+                                       1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
+    double re = 1, im = 0;
+    for (int k = 7; k >= 1; --k) {
+      const double xk = x * kInv[k];
+      const double nr = 1 - xk * (re + im), ni = xk * (re - im);
+      re = nr;
+      im = ni;
+    }
+    ec = re;
+    es = im;
   }
   double tau_;
-  T dt_ = T(-1);
-  T c_y_e_ = 1, c_y_v_ = 0, c_v_e_ = 0, c_v_v_ = 1;
+  Coefficients k_[2];
+  int cur_ = 0;
 };
 }  // namespace detail
 
@@ -307,9 +377,9 @@ class RobustFilter final : public OrientationFilter<T> {
     v.scalar("inclination_correction_rad", s_.inclination_correction);
     v.scalar("heading_innovation_rad", s_.heading_innovation);
     v.scalar("mag_norm", s_.mag_norm);
-    v.scalar("mag_dip_rad", s_.mag_dip);
+    v.scalar("mag_dip_rad", std::atan2(s_.mag_dip_sin, s_.mag_dip_cos));
     v.scalar("mag_ref_norm", s_.mag_ref_norm);
-    v.scalar("mag_ref_dip_rad", s_.mag_ref_dip);
+    v.scalar("mag_ref_dip_rad", std::atan2(s_.mag_ref_dip_sin, s_.mag_ref_dip_cos));
     v.flag("mag_ref_valid", s_.mag_ref_valid);
     v.flag("mag_disturbed", s_.mag_disturbed);
     v.scalar("mag_disturbed_duration_s", s_.mag_disturbed_duration);
@@ -325,7 +395,7 @@ class RobustFilter final : public OrientationFilter<T> {
     l.bias_covariance = s_.bias_p;
     l.has_mag_reference = s_.mag_ref_valid;
     l.mag_ref_norm = s_.mag_ref_norm;
-    l.mag_ref_dip = s_.mag_ref_dip;
+    l.mag_ref_dip = std::atan2(s_.mag_ref_dip_sin, s_.mag_ref_dip_cos);
     return l;
   }
 
@@ -340,7 +410,8 @@ class RobustFilter final : public OrientationFilter<T> {
     }
     if (l.has_mag_reference) {
       s_.mag_ref_norm = l.mag_ref_norm;
-      s_.mag_ref_dip = l.mag_ref_dip;
+      s_.mag_ref_dip_cos = std::cos(l.mag_ref_dip);
+      s_.mag_ref_dip_sin = std::sin(l.mag_ref_dip);
       s_.mag_ref_valid = true;
       s_.seeded_reference = true;
     }
@@ -350,6 +421,8 @@ class RobustFilter final : public OrientationFilter<T> {
   void reset_heading() {
     s_.heading_set = false;
     s_.mag_disturbed_duration = 0;
+    s_.mag_sum.setZero();  // the next sample alone sets the heading
+    s_.mag_count = 0;
   }
 
   Quat<T> quaternion() const override { return s_.q_out; }
@@ -368,23 +441,22 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.since_start += dt;
 
     // Gyro frame: strapdown integration of the bias-corrected rate (Eq. 8).
-    s_.q_gyro = math::quat_normalized(
-        math::quat_multiply(s_.q_gyro, small_rotation(Vec3((in.gyr - s_.bias) * dt))));
+    s_.q_gyro =
+        renormalised(math::quat_multiply(s_.q_gyro, small_rotation(Vec3((in.gyr - s_.bias) * dt))));
 
     Vec3 correction = Vec3::Zero();  // earth-frame correction this step, rad
     if (g.use_acc) {
       detect_rest(in, dt);
       correction += correct_inclination(in.acc, dt);
     }
-    const Quat<T> q_ig = horizontal_times(s_.q_inc, s_.q_gyro);  // sensor -> I
-    s_.r_ig = math::rotation_matrix(q_ig);
+    s_.q_ig = horizontal_times(s_.q_inc, s_.q_gyro);  // sensor -> I
     bool heading_corrected = false;
     if (mag_ok) {
       const T before = s_.heading_offset;
-      heading_corrected = correct_heading(in.mag);
+      heading_corrected = correct_heading(in.mag, dt);
       if (heading_corrected) correction[2] = wrap(s_.heading_offset - before);
     }
-    s_.q_out = compose(q_ig);
+    s_.q_out = compose(s_.q_ig);
     if (p_.bias_at_rest || p_.bias_in_motion) update_bias(dt, correction, heading_corrected);
     if (s_.rest) s_.flags |= kFlagRest;
   }
@@ -474,8 +546,29 @@ class RobustFilter final : public OrientationFilter<T> {
   /// turns about the vertical only (x = y = 0), so its product is shorter.
   Quat<T> compose(const Quat<T>& q_ig) const {
     const T c = s_.q_head[0], sn = s_.q_head[3];
-    return math::quat_normalized(Quat<T>(c * q_ig[0] - sn * q_ig[3], c * q_ig[1] - sn * q_ig[2],
-                                         c * q_ig[2] + sn * q_ig[1], c * q_ig[3] + sn * q_ig[0]));
+    return renormalised(Quat<T>(c * q_ig[0] - sn * q_ig[3], c * q_ig[1] - sn * q_ig[2],
+                                c * q_ig[2] + sn * q_ig[1], c * q_ig[3] + sn * q_ig[0]));
+  }
+  /// q / |q| for a q within rounding of unit length (a product of unit
+  /// quaternions): one Newton step of 1 / sqrt(n2) from 1, (3 - n2) / 2,
+  /// whose error is of order (n2 - 1)^2 (1e-30 for double's rounding, and
+  /// it shrinks quadratically along a chain of steps); no square root or
+  /// division. Anything far from unit length (never the filter's own
+  /// products) takes the exact normalisation.
+  static Quat<T> renormalised(const Quat<T>& q) {
+    const T n2 = q.squaredNorm();
+    if (!(std::abs(n2 - T(1)) < T(1e-4))) return math::quat_normalized(q);
+    return q * (T(1.5) - T(0.5) * n2);
+  }
+  /// v from the sensor frame into the frame of the unit q (q (x) v (x) q*),
+  /// as v + w t + u x t with t = 2 u x v: fewer operations than building
+  /// the rotation matrix for one vector.
+  static Vec3 rotated(const Quat<T>& q, const Vec3& v) {
+    const T w = q[0], x = q[1], y = q[2], z = q[3];
+    const T tx = T(2) * (y * v[2] - z * v[1]), ty = T(2) * (z * v[0] - x * v[2]),
+            tz = T(2) * (x * v[1] - y * v[0]);
+    return Vec3(v[0] + w * tx + (y * tz - z * ty), v[1] + w * ty + (z * tx - x * tz),
+                v[2] + w * tz + (x * ty - y * tx));
   }
 
   void start(const ImuSample<T>& in, bool acc_ok, bool mag_ok, T dt) {
@@ -499,10 +592,9 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.gyr_rest_lp = in.gyr;
     s_.acc_rest_lp = in.acc;
     s_.heading_set = p_.start_from_first_sample && mag_ok;
-    s_.r_ig = math::rotation_matrix(s_.q_gyro);
+    s_.q_ig = s_.q_gyro;
     if (mag_ok) {
-      Vec3 m_i;
-      measure_field(in.mag, m_i);
+      measure_field(rotated(s_.q_ig, in.mag));
       if (!s_.seeded_reference) learn_reference();
       s_.since_mag = 0;
     }
@@ -533,7 +625,7 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.inclination_correction = 0;
     if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(math::kStandardGravity)) > c_.acc_reject)
       return Vec3::Zero();
-    const Vec3 a_g = math::rotate(s_.q_gyro, acc);
+    const Vec3 a_g = rotated(s_.q_gyro, acc);
     if (p_.acc_butterworth) {
       acc_bw_.update(s_.acc_bw, a_g, dt);
       s_.acc_lp2 = s_.acc_bw.y;
@@ -542,17 +634,21 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.acc_lp1 += a * (a_g - s_.acc_lp1);
       s_.acc_lp2 += a * (s_.acc_lp1 - s_.acc_lp2);
     }
-    const T n = s_.acc_lp2.norm();
+    const Vec3& v = s_.acc_lp2;  // in G
+    const T n = v.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
-    const Vec3 v = s_.acc_lp2 / n;  // in G
     // q_inclination is the shortest rotation taking v onto up, about
-    // (v x up) = (v_y, -v_x, 0): q = normalise([1 + v_z, v_y, -v_x, 0]), no
-    // trigonometry needed. It is recomputed from v every step rather than
-    // corrected step by step: chained corrections about ever-changing
-    // horizontal axes would add up to a turn about the vertical (the
-    // geometric phase of the path), a heading drift under strong shaking.
-    if (v[2] <= T(-0.999)) return Vec3::Zero();  // upside-down lp: leave it to the next steps
-    const Quat<T> q_new = math::quat_normalized(Quat<T>(T(1) + v[2], v[1], -v[0], T(0)));
+    // (v x up) = (v_y, -v_x, 0): q = normalise([|v| + v_z, v_y, -v_x, 0])
+    // (the half-way vector), whose squared norm is 2 |v| (|v| + v_z): no
+    // trigonometry, one square root and one division. It is recomputed from
+    // v every step rather than corrected step by step: chained corrections
+    // about ever-changing horizontal axes would add up to a turn about the
+    // vertical (the geometric phase of the path), a heading drift under
+    // strong shaking.
+    const T w = n + v[2];
+    if (w <= T(0.001) * n) return Vec3::Zero();  // upside-down lp: leave it to the next steps
+    const T inv = T(1) / std::sqrt(T(2) * n * w);
+    const Quat<T> q_new(w * inv, v[1] * inv, -v[0] * inv, T(0));
     Quat<T> qc = horizontal_times(q_new, math::quat_conjugate(s_.q_inc));
     if (qc[0] < T(0)) qc = -qc;
     s_.q_inc = q_new;
@@ -565,41 +661,76 @@ class RobustFilter final : public OrientationFilter<T> {
                 s_.head_sin * rv_i[0] + s_.head_cos * rv_i[1], T(0));
   }
 
-  /// The field in I (the earth frame up to heading), its norm and dip.
+  /// Norm and dip of a field m_i in I (the earth frame up to heading).
   /// Returns the horizontal magnitude.
-  T measure_field(const Vec3& mag, Vec3& m_i) {
-    m_i = s_.r_ig * mag;
-    const T h = std::sqrt(m_i[0] * m_i[0] + m_i[1] * m_i[1]);
-    s_.mag_norm = m_i.norm();
-    s_.mag_dip = std::atan2(m_i[2], h);
+  T measure_field(const Vec3& m_i) {
+    const T h2 = m_i[0] * m_i[0] + m_i[1] * m_i[1];
+    const T h = std::sqrt(h2);
+    s_.mag_norm = std::sqrt(h2 + m_i[2] * m_i[2]);  // > 0: the input gate checked it
+    const T inv = T(1) / s_.mag_norm;
+    s_.mag_dip_cos = h * inv;
+    s_.mag_dip_sin = m_i[2] * inv;
     return h;
   }
   /// kFlagMagDisturbedNorm / Dip when the last sample's field is off a
-  /// (reference or candidate) norm and dip by more than the thresholds.
-  std::uint32_t field_deviation(T norm, T dip) const {
+  /// (reference or candidate) norm and dip by more than the thresholds. Both
+  /// dips lie within +-90 deg, so their difference is within +-180 deg,
+  /// where |difference| > threshold is cos(difference) < cos(threshold):
+  /// the cosine of the difference is a dot product, no arctangent.
+  std::uint32_t field_deviation(T norm, T dip_cos, T dip_sin) const {
     std::uint32_t r = 0;
     if (std::abs(s_.mag_norm - norm) > c_.norm_th * norm) r |= kFlagMagDisturbedNorm;
-    if (std::abs(s_.mag_dip - dip) > c_.dip_th) r |= kFlagMagDisturbedDip;
+    if (s_.mag_dip_cos * dip_cos + s_.mag_dip_sin * dip_sin < c_.dip_cos_th)
+      r |= kFlagMagDisturbedDip;
     return r;
   }
-  /// A (reference or candidate) norm and dip low-passed toward the last sample.
-  void follow_field(T a, T& norm, T& dip) const {
+  /// A (reference or candidate) norm and dip low-passed toward the last
+  /// sample. The dip's sine is low-passed (for the small differences a
+  /// reference follows, the same as low-passing the angle to first order)
+  /// and its cosine follows from it.
+  void follow_field(T a, T& norm, T& dip_cos, T& dip_sin) const {
     norm += a * (s_.mag_norm - norm);
-    dip += a * (s_.mag_dip - dip);
+    dip_sin += a * (s_.mag_dip_sin - dip_sin);
+    dip_cos = std::sqrt(std::max(T(0), T(1) - dip_sin * dip_sin));
   }
   void learn_reference() {
     s_.mag_ref_norm = s_.mag_norm;
-    s_.mag_ref_dip = s_.mag_dip;
+    s_.mag_ref_dip_cos = s_.mag_dip_cos;
+    s_.mag_ref_dip_sin = s_.mag_dip_sin;
     s_.mag_ref_valid = true;
   }
 
   /// Heading correction about the vertical, with disturbance checks. Returns
   /// whether the heading offset was corrected.
-  bool correct_heading(const Vec3& mag) {
+  ///
+  /// The field expressed in I does not turn with the sensor (I is the earth
+  /// frame up to the heading offset), so the samples of kHeadingStep of time
+  /// (0.02 s) are averaged there and the checks and the correction run once
+  /// on their mean: 50 corrections per second at any magnetometer rate,
+  /// against a heading time constant of seconds and disturbance timers of
+  /// a second and more. The samples in between report the last step's
+  /// verdict in the flags.
+  bool correct_heading(const Vec3& mag, T dt) {
+    s_.mag_sum += rotated(s_.q_ig, mag);
+    ++s_.mag_count;
+    if (s_.heading_set && s_.since_mag + T(0.5) * dt < T(kHeadingStep)) {
+      s_.flags |= s_.mag_flags;
+      return false;
+    }
+    const Vec3 m_i = s_.mag_sum / T(s_.mag_count);
+    s_.mag_sum.setZero();
+    s_.mag_count = 0;
     const T dt_mag = s_.since_mag;
     s_.since_mag = 0;
-    Vec3 m_i;
-    const T h = measure_field(mag, m_i);
+    const std::uint32_t before = s_.flags;
+    const bool corrected = heading_step(m_i, dt_mag);
+    s_.mag_flags = s_.flags & ~before;
+    return corrected;
+  }
+
+  /// One heading step on the mean field m_i in I, dt_mag after the last.
+  bool heading_step(const Vec3& m_i, T dt_mag) {
+    const T h = measure_field(m_i);
     if (!(h > T(1e-6) * s_.mag_norm)) return false;  // field vertical: no azimuth
     if (!s_.mag_ref_valid) learn_reference();
     // The field's azimuth (clockwise from I's y) minus delta, from the
@@ -611,9 +742,9 @@ class RobustFilter final : public OrientationFilter<T> {
     if (learning) {
       // The dip is only as good as the inclination, which is still settling
       // right after the start: learn the reference quickly, reject nothing.
-      follow_field(a_learn_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip);
+      follow_field(a_learn_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip_cos, s_.mag_ref_dip_sin);
     } else if (p_.mag_rejection) {
-      reasons = field_deviation(s_.mag_ref_norm, s_.mag_ref_dip);
+      reasons = field_deviation(s_.mag_ref_norm, s_.mag_ref_dip_cos, s_.mag_ref_dip_sin);
       if (s_.heading_set && c_.innov_th > T(0) && std::abs(s_.heading_innovation) > c_.innov_th)
         reasons |= kFlagMagDisturbedInnovation;
     }
@@ -625,11 +756,12 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.mag_undisturbed_duration = 0;
       track_candidate(dt_mag);
       if (s_.mag_disturbed_duration >= c_.max_rejection && s_.cand_valid &&
-          field_deviation(s_.cand_norm, s_.cand_dip) == 0) {
+          field_deviation(s_.cand_norm, s_.cand_dip_cos, s_.cand_dip_sin) == 0) {
         // The field has changed for good (a new room, a magnet that stays):
         // take it as the reference and converge quickly.
         s_.mag_ref_norm = s_.cand_norm;
-        s_.mag_ref_dip = s_.cand_dip;
+        s_.mag_ref_dip_cos = s_.cand_dip_cos;
+        s_.mag_ref_dip_sin = s_.cand_dip_sin;
         s_.mag_disturbed = false;
         s_.mag_disturbed_duration = 0;
         s_.fast_left = c_.fast_duration;
@@ -651,7 +783,7 @@ class RobustFilter final : public OrientationFilter<T> {
       }
       // The reference follows the accepted field slowly (indoor fields vary
       // with position).
-      follow_field(a_ref_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip);
+      follow_field(a_ref_(dt_mag), s_.mag_ref_norm, s_.mag_ref_dip_cos, s_.mag_ref_dip_sin);
     }
 
     if (!s_.heading_set) {
@@ -680,7 +812,11 @@ class RobustFilter final : public OrientationFilter<T> {
       x += dn * dn;
     }
     if (c_.conf_dip > T(0)) {
-      const T dd = (s_.mag_dip - s_.mag_ref_dip) / c_.conf_dip;
+      // The dip difference as an angle (this optional term only).
+      const T dd =
+          std::atan2(s_.mag_dip_sin * s_.mag_ref_dip_cos - s_.mag_dip_cos * s_.mag_ref_dip_sin,
+                     s_.mag_dip_cos * s_.mag_ref_dip_cos + s_.mag_dip_sin * s_.mag_ref_dip_sin) /
+          c_.conf_dip;
       x += dd * dd;
     }
     // 1 - exp(-dt / (tau x)); dt << tau, so the first-order term is exact to
@@ -692,39 +828,54 @@ class RobustFilter final : public OrientationFilter<T> {
   void track_candidate(T dt_mag) {
     if (!s_.cand_valid) {
       s_.cand_norm = s_.mag_norm;
-      s_.cand_dip = s_.mag_dip;
+      s_.cand_dip_cos = s_.mag_dip_cos;
+      s_.cand_dip_sin = s_.mag_dip_sin;
       s_.cand_valid = true;
       return;
     }
-    follow_field(a_candidate_(dt_mag), s_.cand_norm, s_.cand_dip);
+    follow_field(a_candidate_(dt_mag), s_.cand_norm, s_.cand_dip_cos, s_.cand_dip_sin);
   }
 
   /// Kalman update of the gyro bias. correction: this step's earth-frame
   /// correction (rad); its z part is meaningful only if heading_corrected.
   void update_bias(T dt, const Vec3& correction, bool heading_corrected) {
     const T bmax = c_.bias_max;
-    // Sensor -> ENU: the heading turn applied to the rows of sensor -> I.
-    Mat3 r_now;
-    r_now.row(0) = s_.head_cos * s_.r_ig.row(0) - s_.head_sin * s_.r_ig.row(1);
-    r_now.row(1) = s_.head_sin * s_.r_ig.row(0) + s_.head_cos * s_.r_ig.row(1);
-    r_now.row(2) = s_.r_ig.row(2);
-    // Low-pass the correction rate and the rotation with the same filter, so
-    // that the two stay consistent (the corrections lag the drift).
-    const Vec3 rate = correction / dt;
-    const T a = a_bias_(dt);
-    s_.corr_lp[0] += a * (rate[0] - s_.corr_lp[0]);
-    s_.corr_lp[1] += a * (rate[1] - s_.corr_lp[1]);
-    if (heading_corrected) s_.corr_lp[2] += a * (rate[2] - s_.corr_lp[2]);
-    s_.r_lp += a * (r_now - s_.r_lp);
-    if (s_.rest) s_.corr_lp.setZero();  // at rest the corrections say nothing new
-
-    // The Kalman step runs at most every kBiasStep seconds whatever the sample
-    // rate (the bias changes over minutes): one cost per second at 100 Hz and
-    // at 1 kHz. Its noise terms scale with the time it covers.
+    // The bias changes over minutes and is read off corrections low-passed
+    // over bias_tau_lp (1.5 s): everything but summing this step's
+    // correction runs once per kBiasStep of time (0.1 s), the same work per
+    // second at 100 Hz and at 1 kHz. The sum over the block divided by the
+    // block's duration is the mean correction rate.
+    s_.corr_sum[0] += correction[0];
+    s_.corr_sum[1] += correction[1];
+    if (heading_corrected) {
+      s_.corr_sum[2] += correction[2];
+      s_.corr_heading = true;
+    }
     s_.bias_elapsed += dt;
-    if (s_.bias_elapsed < T(kBiasStep)) return;
+    // A block ends at the sample nearest kBiasStep (round(kBiasStep / dt)
+    // samples on a steady clock).
+    if (s_.bias_elapsed + T(0.5) * dt < T(kBiasStep)) return;
     const T dtk = s_.bias_elapsed;
     s_.bias_elapsed = 0;
+    const Vec3 rate = s_.corr_sum / dtk;
+    const bool heading_rate = s_.corr_heading;
+    s_.corr_sum.setZero();
+    s_.corr_heading = false;
+
+    // Sensor -> ENU: the heading turn applied to the rows of sensor -> I.
+    const Mat3 r_ig = math::rotation_matrix(s_.q_ig);
+    Mat3 r_now;
+    r_now.row(0) = s_.head_cos * r_ig.row(0) - s_.head_sin * r_ig.row(1);
+    r_now.row(1) = s_.head_sin * r_ig.row(0) + s_.head_cos * r_ig.row(1);
+    r_now.row(2) = r_ig.row(2);
+    // Low-pass the correction rate and the rotation with the same filter, so
+    // that the two stay consistent (the corrections lag the drift).
+    const T a = a_bias_(dtk);
+    s_.corr_lp[0] += a * (rate[0] - s_.corr_lp[0]);
+    s_.corr_lp[1] += a * (rate[1] - s_.corr_lp[1]);
+    if (heading_rate) s_.corr_lp[2] += a * (rate[2] - s_.corr_lp[2]);
+    s_.r_lp += a * (r_now - s_.r_lp);
+    if (s_.rest) s_.corr_lp.setZero();  // at rest the corrections say nothing new
 
     // Predict: the true bias wanders (random walk).
     s_.bias_p.diagonal().array() += c_.drift_sq * dtk;
@@ -761,7 +912,7 @@ class RobustFilter final : public OrientationFilter<T> {
   struct Constants {
     T sigma0_sq, drift_sq, rest_noise_sq, motion_noise_sq, bias_max;
     T rest_gyr_sq, rest_acc_sq, rest_min, acc_reject;
-    T learn_s, norm_th, dip_th, innov_th, max_rejection, min_undisturbed, fast_duration;
+    T learn_s, norm_th, dip_cos_th, innov_th, max_rejection, min_undisturbed, fast_duration;
     T tau_mag, conf_norm, conf_dip;
   };
   static Constants constants(const RobustParams& p) {
@@ -777,7 +928,7 @@ class RobustFilter final : public OrientationFilter<T> {
             T(p.acc_reject),
             T(p.mag_ref_learn_s),
             T(p.mag_norm_threshold),
-            deg(p.mag_dip_threshold_deg),
+            T(std::cos(std::min(p.mag_dip_threshold_deg, 180.0) * kPi / 180.0)),
             deg(p.mag_innovation_threshold_deg),
             T(p.mag_max_rejection_s),
             T(p.mag_min_undisturbed_s),
@@ -791,8 +942,9 @@ class RobustFilter final : public OrientationFilter<T> {
   Constants c_;
   InputGate<T> gate_;  // its limits; its state is s_.gate
   RobustState<T> s_;
-  static constexpr double kBiasStep = 0.0095;  // s: just under 100 Hz's step
-  static constexpr double kSmallAngle = 0.05;  // rad: below it, series instead of sin/cos
+  static constexpr double kBiasStep = 0.1;      // s: one bias step per this much time
+  static constexpr double kHeadingStep = 0.02;  // s: one heading step per this much time
+  static constexpr double kSmallAngle = 0.05;   // rad: below it, series instead of sin/cos
   static constexpr std::uint32_t kHeadingResync = 1024;
   detail::LowPassCoefficient<T> a_acc_, a_rest_, a_bias_, a_ref_, a_learn_, a_heading_,
       a_heading_fast_, a_candidate_;

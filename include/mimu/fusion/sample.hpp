@@ -1,6 +1,7 @@
 // What a filter consumes per step, and the flags it reports per step.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 
 #include "mimu/math/quaternion.hpp"
@@ -85,14 +86,17 @@ class InputGate {
   /// The same check on a state kept outside the gate.
   Result check(const ImuSample<T>& s, State& st) const {
     Result r;
-    const bool gyr_ok = s.gyr.allFinite() && s.gyr.cwiseAbs().maxCoeff() <= limits_.max_gyr;
+    // The range comparisons also reject NaN and infinity (a comparison with
+    // NaN is false, an infinite component makes the squared norm infinite):
+    // no separate finiteness test.
+    const T gl = limits_.max_gyr;
+    const bool gyr_ok =
+        std::abs(s.gyr[0]) <= gl && std::abs(s.gyr[1]) <= gl && std::abs(s.gyr[2]) <= gl;
     // Squared norms against squared limits: the same decisions, no sqrt.
     const T acc_n2 = s.acc.squaredNorm();
-    const bool acc_ok =
-        s.acc.allFinite() && acc_n2 > T(1e-12) && acc_n2 <= limits_.max_acc * limits_.max_acc;
+    const bool acc_ok = acc_n2 > T(1e-12) && acc_n2 <= limits_.max_acc * limits_.max_acc;
     const T mag_n2 = s.mag.squaredNorm();
-    const bool mag_ok =
-        s.mag.allFinite() && mag_n2 > T(1e-12) && mag_n2 <= limits_.max_mag * limits_.max_mag;
+    const bool mag_ok = mag_n2 > T(1e-12) && mag_n2 <= limits_.max_mag * limits_.max_mag;
     if (!gyr_ok) r.flags |= kFlagBadGyr;
     if (!acc_ok) r.flags |= kFlagBadAcc;
     if (s.has_mag && !mag_ok) r.flags |= kFlagBadMag;
@@ -102,7 +106,7 @@ class InputGate {
       r.dt = T(0);
     } else {
       const std::int64_t step = s.t_ns - st.last_t_ns;
-      r.dt = T(static_cast<double>(step) * 1e-9);
+      r.dt = step_seconds(step);
       if (step <= 0 || r.dt > limits_.max_dt) {
         r.flags |= kFlagBadTime;
         if (++st.bad_time_run >= limits_.resync_after) {
@@ -123,6 +127,18 @@ class InputGate {
   }
 
  private:
+  /// A step in ns as seconds. In float, a step below 2^30 ns (1.07 s) goes
+  /// through a 32-bit integer: the conversion and the product are then
+  /// single float instructions on a node without a double FPU, instead of
+  /// software 64-bit and double arithmetic; the result is within one float
+  /// rounding of the double route.
+  static T step_seconds(std::int64_t step) {
+    if constexpr (sizeof(T) < sizeof(double)) {
+      if (step > 0 && step < (std::int64_t{1} << 30))
+        return T(static_cast<std::int32_t>(step)) * T(1e-9);
+    }
+    return T(static_cast<double>(step) * 1e-9);
+  }
   InputLimits<T> limits_;
   State st_;
 };
