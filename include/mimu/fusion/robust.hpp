@@ -648,17 +648,21 @@ class RobustFilter final : public OrientationFilter<T> {
     const T w = n + v[2];
     if (w <= T(0.001) * n) return Vec3::Zero();  // upside-down lp: leave it to the next steps
     const T inv = T(1) / std::sqrt(T(2) * n * w);
-    const Quat<T> q_new(w * inv, v[1] * inv, -v[0] * inv, T(0));
-    Quat<T> qc = horizontal_times(q_new, math::quat_conjugate(s_.q_inc));
-    if (qc[0] < T(0)) qc = -qc;
-    s_.q_inc = q_new;
-    // Rotation vector of this step's (small) change: 2 asin(|qc_v|) ~
-    // 2 |qc_v| to third order, far inside the noise for one step.
-    const Vec3 rv_i = T(2) * qc.template tail<3>();
-    s_.inclination_correction = rv_i.norm();
+    const T a0 = w * inv, a1 = v[1] * inv, a2 = -v[0] * inv;
+    // This step's change q_new (x) q_inc*, both horizontal (z = 0): the
+    // product without its zero terms.
+    const T b0 = s_.q_inc[0], b1 = s_.q_inc[1], b2 = s_.q_inc[2];
+    const T cw = a0 * b0 + a1 * b1 + a2 * b2;
+    // Rotation vector of the (small) change: 2 asin(|qc_v|) ~ 2 |qc_v| to
+    // third order, far inside the noise for one step; the sign of cw picks
+    // the shorter way.
+    const T two = cw < T(0) ? T(-2) : T(2);
+    const T rx = two * (a1 * b0 - a0 * b1), ry = two * (a2 * b0 - a0 * b2),
+            rz = two * (a2 * b1 - a1 * b2);
+    s_.q_inc = Quat<T>(a0, a1, a2, T(0));
+    s_.inclination_correction = std::sqrt(rx * rx + ry * ry + rz * rz);
     // Express in ENU (the heading factor turns I about the vertical).
-    return Vec3(s_.head_cos * rv_i[0] - s_.head_sin * rv_i[1],
-                s_.head_sin * rv_i[0] + s_.head_cos * rv_i[1], T(0));
+    return Vec3(s_.head_cos * rx - s_.head_sin * ry, s_.head_sin * rx + s_.head_cos * ry, T(0));
   }
 
   /// Norm and dip of a field m_i in I (the earth frame up to heading).
