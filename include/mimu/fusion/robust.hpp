@@ -714,10 +714,22 @@ class RobustFilter final : public OrientationFilter<T> {
   /// against a heading time constant of seconds and disturbance timers of
   /// a second and more. The samples in between report the last step's
   /// verdict in the flags.
+  ///
+  /// Near a disturbance the steps run per sample, as the decisions must not
+  /// lag: while the field is judged disturbed, and for a sample whose norm
+  /// (the same in every frame, so checked before any rotation) is off the
+  /// reference by more than half the norm threshold; the samples averaged
+  /// so far are then dropped (at most kHeadingStep of an undisturbed field).
   bool correct_heading(const Vec3& mag, T dt) {
+    const T n2 = mag.squaredNorm(), r2 = s_.mag_ref_norm * s_.mag_ref_norm;
+    const bool near = s_.mag_disturbed || std::abs(n2 - r2) > c_.norm_th * r2;
+    if (near) {
+      s_.mag_sum.setZero();
+      s_.mag_count = 0;
+    }
     s_.mag_sum += rotated(s_.q_ig, mag);
     ++s_.mag_count;
-    if (s_.heading_set && s_.since_mag + T(0.5) * dt < T(kHeadingStep)) {
+    if (!near && s_.heading_set && s_.since_mag + T(0.5) * dt < T(kHeadingStep)) {
       s_.flags |= s_.mag_flags;
       return false;
     }
