@@ -53,6 +53,9 @@
 //     smoothly with the field's deviation from the reference
 //     (mag_confidence_*), the reference following accepted samples with its
 //     own time constant, and per-sample reason flags.
+//   - The heading correction and its disturbance bookkeeping run once per
+//     0.02 s of time on the mean of the field samples expressed in I (which
+//     does not turn with the sensor), per sample near a disturbance.
 //   - A start that waits (up to 0.5 s) for an accelerometer sample near 1 g,
 //     and seed() from another run's learned state for offline backward
 //     passes.
