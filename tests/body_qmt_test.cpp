@@ -225,50 +225,138 @@ TEST_F(BodyQmt, OneSwingPeakPerStrideLeftAndRightAlternating) {
   EXPECT_GE(static_cast<double>(alternating) / static_cast<double>(all.size() - 1), 0.95);
 }
 
+// OpenSense orientations (`mimu body sto`): per segment, per sample.
+struct Sto {
+  std::vector<std::string> names;
+  std::vector<double> time_s;
+  std::vector<std::vector<mimu::math::Quat<double>>> quats;  // [segment][sample]
+  std::size_t find(const std::string& n) const {
+    for (std::size_t i = 0; i < names.size(); ++i)
+      if (names[i] == n) return i;
+    throw std::runtime_error("no column " + n);
+  }
+};
+
+Sto read_sto(const fs::path& p) {
+  Sto s;
+  std::ifstream in(p);
+  std::string line, cell;
+  while (std::getline(in, line) && line != "endheader") {
+  }
+  std::getline(in, line);
+  std::stringstream h(line);
+  std::getline(h, cell, '\t');  // time
+  while (std::getline(h, cell, '\t')) s.names.push_back(cell);
+  s.quats.resize(s.names.size());
+  while (std::getline(in, line)) {
+    std::stringstream r(line);
+    std::getline(r, cell, '\t');
+    s.time_s.push_back(std::stod(cell));
+    for (std::size_t i = 0; i < s.names.size() && std::getline(r, cell, '\t'); ++i) {
+      double v[4];
+      std::stringstream q(cell);
+      std::string c;
+      for (double& x : v) {
+        std::getline(q, c, ',');
+        x = std::stod(c);
+      }
+      s.quats[i].emplace_back(v[0], v[1], v[2], v[3]);
+    }
+  }
+  return s;
+}
+
+// Sagittal tilt of a segment over [a, b) s against the quiet standing at
+// 0.2-2 s: the angle of its long axis y from the standing one, positive when
+// the long axis leans back (its proximal end behind: a thigh flexed forward,
+// a pelvis tilted posteriorly). Heading-free: only the segment's own
+// inclination and its standing anterior axis enter.
+double sagittal_tilt_deg(const Sto& s, const std::string& segment, double a, double b) {
+  const std::size_t i = s.find(segment);
+  Eigen::Vector3d y0 = Eigen::Vector3d::Zero(), x0 = Eigen::Vector3d::Zero(),
+                  y = Eigen::Vector3d::Zero();
+  for (std::size_t k = 0; k < s.time_s.size(); ++k) {
+    const auto r = mimu::math::rotation_matrix<double>(s.quats[i][k]);
+    if (s.time_s[k] >= 0.2 && s.time_s[k] < 2.0) {
+      y0 += r.col(1);
+      x0 += r.col(0);
+    }
+    if (s.time_s[k] >= a && s.time_s[k] < b) y += r.col(1);
+  }
+  y0.normalize();
+  y.normalize();
+  x0 = (x0 - x0.dot(y0) * y0).normalized();
+  return std::atan2(-y.dot(x0), y.dot(y0)) * 180 / std::numbers::pi;
+}
+
 TEST_F(BodyQmt, HipsArePhysiological) {
   ASSERT_EQ(angles_.status, 0) << angles_.output;
   const Csv c = read_csv(dir_ / "lower.csv");
+  // The same calibration's segment orientations, for the seated tilts.
+  const CliResult sto =
+      run("body sto " + file() + " --map " + kSource +
+          "/config/body/qmt_lower_body.map.json --calibration " + (dir_ / "lower.json").string() +
+          " -o " + (dir_ / "lower.sto").string());
+  ASSERT_EQ(sto.status, 0) << sto.output;
+  const Sto s = read_sto(dir_ / "lower.sto");
+  const double pelvis_tilt = sagittal_tilt_deg(s, "pelvis_imu", 15, 35);
   for (const char* side : {"r", "l"}) {
     const std::string h = std::string("hip_") + side;
     const auto& f = c.col(h + ".flexion");
     const auto [lo, hi] = std::minmax_element(f.begin(), f.end());
-    // Hip flexion: -30 (extension) .. 130 deg anatomically; about 90 seated.
+    // Hip flexion: -30 (extension) .. 130 deg anatomically.
     EXPECT_GE(*lo, -30.0) << h;
     EXPECT_LE(*hi, 130.0) << h;
-    // Seated hip flexion and the walking ab/adduction and rotation shares are
-    // measured, not yet at their goals (docs/body.md): printed only.
+    // Seated, the hip flexion is the thigh's forward tilt less the pelvis's
+    // backward one (the pelvis rolls back on the seat): the angle the
+    // segments' own inclinations give, whatever their headings.
     const double sitting = mean_over(c, h + ".flexion", 15, 35);
-    EXPECT_GT(sitting, 40.0) << h;  // seated, the hips are clearly flexed
+    const double thigh_tilt = sagittal_tilt_deg(s, std::string("thigh_") + side + "_imu", 15, 35);
+    EXPECT_GT(sitting, 40.0) << h;
+    EXPECT_NEAR(sitting, thigh_tilt - pelvis_tilt, 3.0) << h;
+    // Goal: ab/adduction and axial rotation within +-20 deg for at least
+    // 95 % of the walking samples (in 6D the hips' headings are kept
+    // together by the continuous free-joint correction, joint_heading.hpp).
     const double add = share_within(c, h + ".adduction", 20, kWalking);
     const double rot = share_within(c, h + ".internal_rotation", 20, kWalking);
+    EXPECT_GE(add, 0.95) << h;
+    EXPECT_GE(rot, 0.95) << h;
     std::printf(
-        "%s: flexion %.1f..%.1f deg, sitting %.1f deg; walking within +-20 deg: adduction "
-        "%.1f %%, rotation %.1f %%\n",
-        h.c_str(), *lo, *hi, sitting, 100 * add, 100 * rot);
+        "%s: flexion %.1f..%.1f deg, sitting %.1f deg (thigh tilt %.1f - pelvis tilt %.1f); "
+        "walking within +-20 deg: adduction %.1f %%, rotation %.1f %%\n",
+        h.c_str(), *lo, *hi, sitting, thigh_tilt, pelvis_tilt, 100 * add, 100 * rot);
   }
 }
 
-// In 6D the hips have no kinematic heading constraint: the pelvis-thigh
-// heading rests on the static calibration at 0.2-2 s and drifts. A heading
-// reset in the quiet standing before the walk (50-52 s) brings the hips'
-// axial rotation back towards zero.
+// In 6D the hips have no kinematic heading constraint of a hinge: without
+// the free-joint correction (--free-joint-tau 0) the pelvis-thigh heading
+// rests on the static calibration at 0.2-2 s and drifts. A heading reset in
+// the quiet standing before the walk (50-52 s) brings the hips' axial
+// rotation back towards zero; the continuous correction (the default) does
+// at least as well without needing the still spell.
 TEST_F(BodyQmt, HeadingResetFromTheCommandLine) {
   ASSERT_EQ(angles_.status, 0) << angles_.output;
-  const std::string csv = (dir_ / "reset.csv").string();
+  const std::string csv = (dir_ / "reset.csv").string(), off = (dir_ / "off.csv").string();
   const std::string base = "body angles " + file() + " --map " + kSource +
                            "/config/body/qmt_lower_body.map.json --calibration " +
-                           (dir_ / "lower.json").string();
-  CliResult r = run(base + " --heading-reset 50:52 -o " + csv);
+                           (dir_ / "lower.json").string() + " --free-joint-tau 0";
+  CliResult r = run(base + " -o " + off);
+  ASSERT_EQ(r.status, 0) << r.output;
+  r = run(base + " --heading-reset 50:52 -o " + csv);
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("heading reset over [50, 52] s"), std::string::npos) << r.output;
-  const Csv before = read_csv(dir_ / "lower.csv"), after = read_csv(csv);
+  const Csv before = read_csv(off), after = read_csv(csv), cont = read_csv(dir_ / "lower.csv");
   for (const char* h : {"hip_r", "hip_l"}) {
     const std::string ch = std::string(h) + ".internal_rotation";
     const double b = share_within(before, ch, 20, kWalking),
-                 a = share_within(after, ch, 20, kWalking);
+                 a = share_within(after, ch, 20, kWalking),
+                 k = share_within(cont, ch, 20, kWalking);
     EXPECT_GT(a, b) << h;
-    std::printf("%s rotation within +-20 deg while walking: %.1f %% -> %.1f %% after the reset\n",
-                h, 100 * b, 100 * a);
+    EXPECT_GE(k, a) << h;
+    std::printf(
+        "%s rotation within +-20 deg while walking: %.1f %% uncorrected, %.1f %% after the "
+        "reset, %.1f %% with the continuous correction\n",
+        h, 100 * b, 100 * a, 100 * k);
   }
   r = run(base + " --heading-reset 200:201 -o " + csv);
   EXPECT_NE(r.status, 0);

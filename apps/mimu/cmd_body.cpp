@@ -48,6 +48,7 @@ struct SessionArgs {
   bool store = false, no_mag = false;
   int decimate = 1;
   double axis_cutoff_hz = body::CalibrationOptions{}.lowpass_hz;
+  double free_joint_tau_s = body::JointHeadingOptions{}.free_joint_time_constant_s;
 };
 
 struct Session {
@@ -112,7 +113,9 @@ body::SegmentOrientationTable session_segments(const SessionArgs& a, const Sessi
   }
   const bool correct = a.joint_heading == "on" || (a.joint_heading == "auto" && s.fusion == "6D");
   if (correct) {
-    const auto rep = body::correct_joint_headings(s.model, seg);
+    body::JointHeadingOptions jo;
+    jo.free_joint_time_constant_s = a.free_joint_tau_s;
+    const auto rep = body::correct_joint_headings(s.model, seg, jo);
     for (std::size_t j = 0; j < rep.joints.size(); ++j)
       fmt::print("joint heading correction {:<10} final {:+.1f} deg, largest {:.1f} deg\n",
                  rep.joints[j], rep.final_deg[j], rep.max_abs_deg[j]);
@@ -330,6 +333,11 @@ void add_output_options(CLI::App* c, SessionArgs& a) {
                 "Continuous heading correction from the knee, ankle and elbow axes: on, off, "
                 "auto (on in 6D)")
       ->check(CLI::IsMember({"on", "off", "auto"}))
+      ->capture_default_str();
+  c->add_option("--free-joint-tau", a.free_joint_tau_s,
+                "Time constant of the heading correction at the hips and shoulders, s (their "
+                "mean axial rotation kept at its static value; 0: off)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
 }
 

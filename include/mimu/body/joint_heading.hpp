@@ -19,9 +19,18 @@
 // motion tracking by exploitation of kinematic constraints in 2-DoF joints",
 // IEEE EMBC, doi:10.1109/EMBC.2019.8857535, which estimate the heading offset
 // from the joint constraint; here in the simpler hinge-axis form, causal
-// (the same per sample live and offline). The hips and the neck (3 DoF)
-// constrain nothing: their heading rests on the static calibration and the
-// filters' drift.
+// (the same per sample live and offline).
+//
+// The hips and shoulders (3 DoF) give no such constraint at any instant, but
+// in gait and in quiet standing their axial rotation and ab/adduction swing
+// about a neutral value within each stride: averaged over many strides the
+// flexion axes of pelvis and thigh (thorax and upper arm) still point the
+// same way. The same filter with a time constant of many strides
+// (free_joint_time_constant_s) keeps the joint's mean heading difference at
+// its static value, which removes the 6D drift between the segments while
+// leaving each stride's rotation. It cannot tell a rotation held for longer
+// than that time constant (standing with the toes turned out) from drift.
+// The neck is left alone: the head turns on its own for long spells.
 #pragma once
 
 #include <string>
@@ -32,7 +41,15 @@
 namespace mimu::body {
 
 struct JointHeadingOptions {
+  /// Hinge-like joints (knee, ankle, elbow): the flexion axis is one line.
   double time_constant_s = 4.0;
+  /// Free (3-DoF) joints whose distal segment hangs in gait (hip, shoulder):
+  /// no instantaneous constraint, but the joint's axial rotation swings about
+  /// its neutral value within every stride (a few degrees, about 1 s), so
+  /// over many strides the flexion axes of the two segments still point the
+  /// same way on average. Much longer than a stride, much shorter than the
+  /// minutes over which 6D headings drift apart. 0: not corrected.
+  double free_joint_time_constant_s = 10.0;
 };
 
 struct JointHeadingReport {
