@@ -335,8 +335,8 @@ void add_output_options(CLI::App* c, SessionArgs& a) {
       ->check(CLI::IsMember({"on", "off", "auto"}))
       ->capture_default_str();
   c->add_option("--free-joint-tau", a.free_joint_tau_s,
-                "Time constant of the heading correction at the hips and shoulders, s (their "
-                "mean axial rotation kept at its static value; 0: off)")
+                "Time constant of the heading correction at the hips, s (their mean axial "
+                "rotation kept at its static value; 0: off)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
 }

@@ -1,5 +1,4 @@
 #include "mimu/body/calibration.hpp"
-#include "mimu/math/euler.hpp"
 #include "mimu/math/units.hpp"
 
 #include <fmt/format.h>
@@ -281,84 +280,6 @@ HingeFit fit_hinge_axis_perpendicular(const std::vector<Vec3>& g1, const std::ve
   return fit;
 }
 
-ElbowFit fit_elbow_2dof(const std::vector<Vec3>& g1, const std::vector<Vec3>& g2,
-                        const std::vector<Quatd>& q1, const std::vector<Quatd>& q2, const Vec3& y1,
-                        const Vec3& y2) {
-  const std::size_t n = std::min({g1.size(), g2.size(), q1.size(), q2.size()});
-  // Per sample, in the upper arm's earth frame: its rate, the forearm's rate
-  // and long axis (in the forearm's earth frame, turned by delta below), and
-  // the upper arm's two candidate axes e1, e2 spanning the plane
-  // perpendicular to its long axis.
-  const Vec3 y1n = y1.normalized(), y2n = y2.normalized();
-  const Vec3 e1 = any_perpendicular(y1n), e2 = y1n.cross(e1);
-  std::vector<Vec3> w1(n), w2(n), b(n), a1(n), a2(n);
-  for (std::size_t k = 0; k < n; ++k) {
-    w1[k] = math::rotate<double>(q1[k], g1[k]);
-    w2[k] = math::rotate<double>(q2[k], g2[k]);
-    b[k] = math::rotate<double>(q2[k], y2n);
-    a1[k] = math::rotate<double>(q1[k], e1);
-    a2[k] = math::rotate<double>(q1[k], e2);
-  }
-  auto turn = [](double d, const Vec3& v) {
-    const double c = std::cos(d), s = std::sin(d);
-    return Vec3(c * v.x() - s * v.y(), s * v.x() + c * v.y(), v.z());
-  };
-  // Eq. of the 2-DoF joint: the relative rate lies in the plane of the
-  // flexion axis j1 and the forearm's long axis, so its component along
-  // their normal is zero. Samples where the two axes are nearly parallel
-  // carry no information and are skipped.
-  auto cost = [&](double t, double d, std::size_t* used) {
-    double sum = 0;
-    std::size_t m = 0;
-    const double c = std::cos(t), s = std::sin(t);
-    for (std::size_t k = 0; k < n; ++k) {
-      const Vec3 j = c * a1[k] + s * a2[k];
-      const Vec3 nrm = j.cross(turn(d, b[k]));
-      const double len = nrm.norm();
-      if (len < 0.2) continue;
-      const double e = (turn(d, w2[k]) - w1[k]).dot(nrm) / len;
-      sum += e * e;
-      ++m;
-    }
-    if (used != nullptr) *used = m;
-    return m > 0 ? sum / static_cast<double>(m) : std::numeric_limits<double>::infinity();
-  };
-  constexpr int kAxisGrid = 60, kHeadingGrid = 120;  // 3 deg
-  const double step = std::numbers::pi / kAxisGrid;
-  double best = std::numeric_limits<double>::infinity(), t = 0, d = 0;
-  for (int i = 0; i < kAxisGrid; ++i)
-    for (int k = 0; k < kHeadingGrid; ++k) {
-      const double c = cost(i * step, k * step, nullptr);
-      if (c < best) {
-        best = c;
-        t = i * step;
-        d = k * step;
-      }
-    }
-  for (double h = step / 2; h > 1.7e-4;) {
-    bool moved = false;
-    const std::pair<double, double> moves[] = {{h, 0.0}, {-h, 0.0}, {0.0, h}, {0.0, -h}};
-    for (const auto& [dt, dd] : moves) {
-      const double c = cost(t + dt, d + dd, nullptr);
-      if (c < best) {
-        best = c;
-        t += dt;
-        d += dd;
-        moved = true;
-      }
-    }
-    if (!moved) h /= 2;
-  }
-  ElbowFit fit;
-  fit.j1 = std::cos(t) * e1 + std::sin(t) * e2;
-  fit.delta_rad = std::remainder(d, 2 * std::numbers::pi);
-  fit.residual_dps = std::sqrt(best) * math::kDegPerRad;
-  double rel = 0;
-  for (std::size_t k = 0; k < n; ++k) rel += (turn(d, w2[k]) - w1[k]).squaredNorm();
-  fit.relative_rate_dps = n > 0 ? std::sqrt(rel / static_cast<double>(n)) * math::kDegPerRad : 0;
-  return fit;
-}
-
 BodyCalibration calibrate_static(const BodyModel& model,
                                  const std::vector<const NodeSeries*>& nodes, TimeWindow window,
                                  const CalibrationOptions& opt) {
@@ -479,87 +400,6 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
       }
       g1.swap(d1);
       g2.swap(d2);
-    }
-    if (seg.joint_type == JointType::kElbow) {
-      std::vector<Quatd> q1, q2;
-      for (std::size_t m = 0; m < g1.size(); ++m) {
-        q1.push_back(parent.quat[s.begin + m * stride]);
-        q2.push_back(child.quat[s.begin + m * stride]);
-      }
-      const Mat3 rp = math::rotation_matrix<double>(cal.segments[pi].q_segment_in_sensor);
-      const Mat3 rc = math::rotation_matrix<double>(cal.segments[ci].q_segment_in_sensor);
-      const ElbowFit ef = fit_elbow_2dof(g1, g2, q1, q2, rp.col(1), rc.col(1));
-      // The forearm's frame is the upper arm's in the N-pose: its z is the
-      // flexion axis carried into the forearm's sensor at the static pose,
-      // through the fitted heading between the two nodes.
-      const Quatd turn(std::cos(0.5 * ef.delta_rad), 0, 0, std::sin(0.5 * ef.delta_rad));
-      const Quatd qp0 = mean_quat(parent, window_span(parent, cal.static_window, "static"));
-      const Quatd qc0 = mean_quat(child, window_span(child, cal.static_window, "static"));
-      auto frames = [&](const Vec3& j1) {
-        Vec3 z2 = math::rotate_inverse<double>(math::quat_multiply<double>(turn, qc0),
-                                               math::rotate<double>(qp0, j1));
-        z2 = (z2 - z2.dot(rc.col(1)) * rc.col(1)).normalized();
-        const Vec3 y1 = (rp.col(1) - rp.col(1).dot(j1) * j1).normalized();
-        return std::pair<Quatd, Quatd>(frame_quat(y1.cross(j1), y1, j1),
-                                       frame_quat(rc.col(1).cross(z2), rc.col(1), z2));
-      };
-      // Absolute sign: the nominal strapping where there is one, else the
-      // elbow bending one way (flexion mostly positive over the window).
-      Vec3 j1 = ef.j1;
-      std::pair<Quatd, Quatd> f = frames(j1);
-      double sign = 0;
-      if (model.segments[pi].has_node_axes) {
-        sign = j1.dot(model.segments[pi].node_anterior.cross(model.segments[pi].node_superior)) >= 0
-                   ? 1
-                   : -1;
-      } else if (seg.has_node_axes) {
-        const Vec3 z2 = math::rotation_matrix<double>(f.second).col(2);
-        sign = z2.dot(seg.node_anterior.cross(seg.node_superior)) >= 0 ? 1 : -1;
-      } else {
-        std::vector<double> flex;
-        for (std::size_t m = 0; m < q1.size(); ++m) {
-          const Quatd sp = math::quat_multiply<double>(q1[m], f.first);
-          const Quatd sc =
-              math::quat_multiply<double>(turn, math::quat_multiply<double>(q2[m], f.second));
-          const Quatd rel = math::quat_multiply<double>(math::quat_conjugate<double>(sp), sc);
-          flex.push_back(math::euler_zxy_from_quat<double>(rel).yaw * math::kDegPerRad);
-        }
-        std::sort(flex.begin(), flex.end());
-        const double p5 = flex[flex.size() / 20], p95 = flex[flex.size() * 19 / 20];
-        sign = p95 - std::abs(p5) >= -p5 - std::abs(p95) ? 1 : -1;
-      }
-      if (sign < 0) {
-        j1 = -j1;
-        f = frames(j1);
-      }
-      const std::string what = fmt::format("joint '{}'", seg.joint);
-      if (ef.relative_rate_dps < opt.min_excitation_dps) {
-        const std::string msg = fmt::format(
-            "{}: too little elbow motion in the functional window [{:g}, {:g}] s: {:.1f} deg/s "
-            "RMS relative rate (below {:g} Hz; at least {:g} needed)",
-            what, window.from_s, window.to_s, ef.relative_rate_dps, opt.lowpass_hz,
-            opt.min_excitation_dps);
-        if (!model.segments[pi].has_node_axes || !seg.has_node_axes) throw BodyError(msg);
-        cal.warnings.push_back(msg + "; the nominal frames are kept");
-        continue;
-      }
-      if (ef.residual_dps > opt.warn_residual_ratio * ef.relative_rate_dps)
-        cal.warnings.push_back(fmt::format(
-            "{}: poor 2-DoF elbow fit, residual {:.1f} deg/s for {:.1f} deg/s of relative rate",
-            what, ef.residual_dps, ef.relative_rate_dps));
-      const double share = 1 - std::pow(ef.residual_dps / std::max(ef.relative_rate_dps, 1e-9), 2);
-      const std::pair<std::size_t, Quatd> parts[] = {{pi, f.first}, {ci, f.second}};
-      for (const auto& [i, q] : parts) {
-        SegmentCalibration& sc = cal.segments[i];
-        sc.q_segment_in_sensor = q;
-        sc.functional = true;
-        sc.functional_share = share;
-        sc.functional_rate_dps = ef.relative_rate_dps;
-        sc.axis_angle_deg = 90;
-        sc.frame_source = fmt::format("functional ({})", seg.joint);
-        z_axis[i] = math::rotation_matrix<double>(q).col(2);
-      }
-      continue;
     }
     // Each segment's principal rate axis (in gait and in knee or elbow
     // bends the segments turn mostly about their flexion axis).

@@ -29,11 +29,11 @@ JointHeadingReport correct_joint_headings(const BodyModel& model, SegmentOrienta
   if (seg.size() < 2) return rep;
   for (int c : model.joints()) {
     const Segment& s = model.segments[static_cast<std::size_t>(c)];
-    const bool elbow = s.joint_type == JointType::kElbow;
-    const bool hinge = s.joint_type == JointType::kKnee || s.joint_type == JointType::kAnkle;
-    const bool free_joint = s.joint_type == JointType::kHip || s.joint_type == JointType::kShoulder;
-    const double tau = hinge || elbow ? opt.time_constant_s : opt.free_joint_time_constant_s;
-    if (!(hinge || elbow || free_joint) || !(tau > 0)) continue;
+    const bool hinge = s.joint_type == JointType::kKnee || s.joint_type == JointType::kAnkle ||
+                       s.joint_type == JointType::kElbow;
+    const bool free_joint = s.joint_type == JointType::kHip;
+    const double tau = hinge ? opt.time_constant_s : opt.free_joint_time_constant_s;
+    if (!(hinge || free_joint) || !(tau > 0)) continue;
     const auto& qp = seg.quats[static_cast<std::size_t>(s.parent)];
     auto& qc = seg.quats[static_cast<std::size_t>(c)];
     // The segment's subtree turns with it (the joints below keep their
@@ -55,18 +55,6 @@ JointHeadingReport correct_joint_headings(const BodyModel& model, SegmentOrienta
     for (std::size_t k = 0; k < seg.size(); ++k) {
       const double dt = k == 0 ? 0.0 : seg.time_s[k] - seg.time_s[k - 1];
       const Vec3 zp = math::rotate<double>(qp[k], Vec3::UnitZ());
-      if (elbow) {
-        // 2 DoF: the humerus' flexion axis stays perpendicular to the
-        // forearm's long axis (e = 0); gradient step on e^2 / 2 in the
-        // heading, which weighs each sample by how much the heading moves e.
-        const Vec3 yc = math::rotate<double>(
-            math::quat_multiply<double>(about_vertical(psi), qc[k]), Vec3::UnitY());
-        const double e = zp.dot(yc), de = zp.dot(Vec3::UnitZ().cross(yc));
-        psi = math::wrap_angle(psi - std::min(1.0, dt / tau) * e * de);
-        apply(k, psi);
-        worst = std::max(worst, std::abs(psi));
-        continue;
-      }
       const Vec3 zc = math::rotate<double>(math::quat_multiply<double>(about_vertical(psi), qc[k]),
                                            Vec3::UnitZ());
       const double hp = std::hypot(zp.x(), zp.y()), hc = std::hypot(zc.x(), zc.y());

@@ -149,28 +149,6 @@ HingeFit fit_hinge_axis_perpendicular(const std::vector<Eigen::Vector3d>& g1,
                                       const std::vector<Eigen::Vector3d>& g2,
                                       const Eigen::Vector3d& y1, const Eigen::Vector3d& y2);
 
-struct ElbowFit {
-  Eigen::Vector3d j1;            // flexion axis in the upper arm's sensor frame (sign open)
-  double delta_rad = 0;          // forearm's earth frame turned by this about the vertical
-  double residual_dps = 0;       // RMS of the relative rate off the plane of the two axes
-  double relative_rate_dps = 0;  // RMS relative rate of the two segments
-};
-/// The elbow as the 2-DoF joint it is (Wu et al. 2005: flexion about an
-/// axis fixed in the humerus, pronation about the forearm's long axis; the
-/// form of Laidig, Müller, Seel 2017, doi:10.1515/cdbme-2017-0035): the
-/// relative angular rate lies in the plane of the flexion axis j1 (upper
-/// arm, held perpendicular to its long axis y1) and the forearm's long axis
-/// y2, so its component along their normal vanishes. Unknowns: j1 (one
-/// angle about y1) and the heading delta between the two nodes' earth
-/// frames (6D: each filter has its own), searched over a 3 deg grid and
-/// refined. g: rates in each sensor frame (rad/s), q: each node's
-/// orientation at the same samples. A fixed-hinge fit on the forearm sensor
-/// instead finds an axis that turns with the forearm's pronation.
-ElbowFit fit_elbow_2dof(const std::vector<Eigen::Vector3d>& g1,
-                        const std::vector<Eigen::Vector3d>& g2, const std::vector<Quatd>& q1,
-                        const std::vector<Quatd>& q2, const Eigen::Vector3d& y1,
-                        const Eigen::Vector3d& y2);
-
 /// Principal axis of a rate series (largest eigenvector of sum g g^T) and its
 /// eigenvalue share.
 std::pair<Eigen::Vector3d, double> principal_axis(const std::vector<Eigen::Vector3d>& g);

@@ -21,16 +21,17 @@
 // from the joint constraint; here in the simpler hinge-axis form, causal
 // (the same per sample live and offline).
 //
-// The hips and shoulders (3 DoF) give no such constraint at any instant, but
+// The hips (3 DoF) give no such constraint at any instant, but
 // in gait and in quiet standing their axial rotation and ab/adduction swing
 // about a neutral value within each stride: averaged over many strides the
-// flexion axes of pelvis and thigh (thorax and upper arm) still point the
+// flexion axes of pelvis and thigh still point the
 // same way. The same filter with a time constant of many strides
 // (free_joint_time_constant_s) keeps the joint's mean heading difference at
 // its static value, which removes the 6D drift between the segments while
 // leaving each stride's rotation. It cannot tell a rotation held for longer
 // than that time constant (standing with the toes turned out) from drift.
-// The neck is left alone: the head turns on its own for long spells.
+// The shoulders and the neck are left alone: arms and head turn on their
+// own for long spells.
 #pragma once
 
 #include <string>
@@ -43,7 +44,7 @@ namespace mimu::body {
 struct JointHeadingOptions {
   /// Hinge-like joints (knee, ankle, elbow): the flexion axis is one line.
   double time_constant_s = 4.0;
-  /// Free (3-DoF) joints whose distal segment hangs in gait (hip, shoulder):
+  /// The hips (3 DoF):
   /// no instantaneous constraint, but the joint's axial rotation swings about
   /// its neutral value within every stride (a few degrees, about 1 s), so
   /// over many strides the flexion axes of the two segments still point the
