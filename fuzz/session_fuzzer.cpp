@@ -42,12 +42,17 @@ namespace {
 constexpr const char* kToken = "0f3c9a7e21b84d6f9e0a5c3b7d1f2e48";
 
 std::unique_ptr<Hub> g_hub;
+std::unique_ptr<HubControl> g_control;
 std::unique_ptr<Server::Impl> g_srv;
 fs::path g_dir;
 std::uint64_t g_inputs = 0;
 
 void start_hub() {
-  g_dir = fs::temp_directory_path() / ("mimu_session_fuzz_" + std::to_string(getpid()));
+  // In memory where the system has it: a recording's stop fsyncs its file,
+  // which on a disk costs milliseconds per input and tests nothing more.
+  const fs::path tmp =
+      fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
+  g_dir = tmp / ("mimu_session_fuzz_" + std::to_string(getpid()));
   fs::create_directories(g_dir / "web");
   fs::create_directories(g_dir / "rec");
   { std::ofstream(g_dir / "web" / "index.html") << "<!doctype html><title>fuzz</title>\n"; }
@@ -63,11 +68,22 @@ void start_hub() {
   o.record_dir = g_dir / "rec";
   g_hub = std::make_unique<Hub>(o);
   g_hub->start();
-  // The fuzzer's own server core: the hub's options, control and pipeline,
-  // its I/O context run by this thread only.
-  g_srv = std::make_unique<Server::Impl>(g_hub->control(), g_hub->pipeline(), o.server);
+  // The fuzzer's own control handler on the hub's pipeline, the same as the
+  // hub's but for one thing: a set_rate or set_filter reply does not wait
+  // for the change to take effect (up to 20 ms at 100 Hz per request, the
+  // time most of these inputs took), it answers "applied": false at once.
+  ControlOptions co;
+  co.token = kToken;
+  co.record_dir = o.record_dir;
+  co.apply_wait = std::chrono::milliseconds(0);
+  g_control =
+      std::make_unique<HubControl>(g_hub->pipeline(), std::make_shared<BuiltinPlugins>(), co);
+  // The fuzzer's own server core: the hub's options and pipeline, that
+  // control handler, its I/O context run by this thread only.
+  g_srv = std::make_unique<Server::Impl>(*g_control, g_hub->pipeline(), o.server);
   std::atexit([] {
     g_srv.reset();
+    g_control.reset();
     g_hub.reset();
     std::error_code ec;
     fs::remove_all(g_dir, ec);
@@ -193,7 +209,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // Keep the recording folder small: whatever the inputs started is stopped.
   if (++g_inputs % 2000 == 0) {
     try {
-      (void)g_hub->control().stop_recording();
+      (void)g_control->stop_recording();
     } catch (...) {
     }
     std::error_code ec;

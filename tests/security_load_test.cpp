@@ -1,16 +1,19 @@
-// The mixed attack: a real `mimu hub` at 7 nodes x 1 kHz with 4 honest
-// protocol clients, while 200 connections that said hello sit idle, 200
-// SSE streams are open, one client subscribes and never reads, and a flood
-// of malformed requests (binary protocol and HTTP) arrives. The honest
-// clients must lose no frame and the hub's memory must stay within a stated
-// bound of its idle figure; the sample-to-client latency is measured and
-// printed (its 1 ms target is a property of a Release build on a quiet
-// machine, not of this sanitizer build on a shared one).
+// The mixed attack: a real `mimu hub` with 7 nodes and 4 honest protocol
+// clients, while 200 connections that said hello sit idle, 200 SSE streams
+// are open, one client subscribes and never reads, and a flood of malformed
+// requests (binary protocol and HTTP) arrives. The honest clients must lose
+// no frame, their sample-to-client latency must stay within a bound and the
+// hub's memory within a stated bound of its idle figure.
 //
-// A measurement, not part of the suite (DISABLED_): under ASan on a loaded
-// 2-core machine the hub cannot keep 7 kHz of node samples flowing at all.
-// Run it on a Release build on a quiet machine:
-//   ./build-rel/tests/security_load_test --gtest_also_run_disabled_tests
+// A Release build runs the target itself: 7 nodes x 1 kHz, latency p99 at
+// most 1 ms. A sanitizer build (the suite's ASan and TSan runs) is 5 to 15
+// times slower per instruction and shares the machine with other tests, so
+// it runs the same attack at 7 nodes x 200 Hz with a 25 ms p99 bound: still
+// a hub whose I/O thread must serve 400 hostile connections and 4 honest
+// ones every 5 ms without losing a frame. The Release measurement:
+//   cmake -S . -B build-rel -G Ninja -DCMAKE_BUILD_TYPE=Release
+//   cmake --build build-rel -j1 --target mimu_cli security_load_test
+//   ./build-rel/tests/security_load_test
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -24,6 +27,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -44,6 +48,14 @@ namespace proto = mimu::hub::proto;
 using namespace std::chrono_literals;
 
 namespace {
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr int kRateHz = 200;
+constexpr double kP99BoundUs = 25000;
+#else
+constexpr int kRateHz = 1000;
+constexpr double kP99BoundUs = 1000;
+#endif
 
 const std::string kToken = "0f3c9a7e21b84d6f9e0a5c3b7d1f2e48";
 
@@ -84,7 +96,7 @@ struct Tally {
 
 }  // namespace
 
-TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrame) {
+TEST(SecurityLoad, AMixedAttackCostsTheHonestClientsNoFrameAndLittleLatency) {
   // Room for the attack's 400-odd connections on both sides.
   rlimit rl{};
   getrlimit(RLIMIT_NOFILE, &rl);
@@ -103,8 +115,9 @@ TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrame) {
     (void)std::freopen(out.c_str(), "w", stdout);
     (void)std::freopen(err.c_str(), "w", stderr);
     const std::string tf = (dir / "token.txt").string();
-    execl(MIMU_CLI_PATH, MIMU_CLI_PATH, "hub", "--port", "0", "--nodes", "7", "--rate", "1000",
-          "--sim-loop", "3", "--max-connections", "1024", "--token-file", tf.c_str(),
+    const std::string rate = std::to_string(kRateHz);
+    execl(MIMU_CLI_PATH, MIMU_CLI_PATH, "hub", "--port", "0", "--nodes", "7", "--rate",
+          rate.c_str(), "--sim-loop", "3", "--max-connections", "1024", "--token-file", tf.c_str(),
           static_cast<char*>(nullptr));
     _exit(127);
   }
@@ -247,17 +260,23 @@ TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrame) {
     p50s.push_back(percentile(t.latency_us, 0.50));
     p99s.push_back(percentile(t.latency_us, 0.99));
   }
+  double loadavg[3] = {-1, -1, -1};
+  (void)getloadavg(loadavg, 3);
   std::printf(
-      "mixed attack, 10 s, 7 nodes x 1 kHz: %llu frames to 4 honest clients, %llu lost; "
+      "mixed attack, 10 s, 7 nodes x %d Hz: %llu frames to 4 honest clients, %llu lost; "
       "latency p50 %.0f us, p99 %.0f us (medians over the clients); %llu malformed "
       "connections (%.0f/s), %llu SSE bytes; hub RSS idle %ld kB, peak under attack %ld kB "
-      "(+%ld kB)\n",
-      static_cast<unsigned long long>(messages), static_cast<unsigned long long>(lost),
+      "(+%ld kB); load average %.2f %.2f %.2f\n",
+      kRateHz, static_cast<unsigned long long>(messages), static_cast<unsigned long long>(lost),
       percentile(p50s, 0.5), percentile(p99s, 0.5), static_cast<unsigned long long>(flood.load()),
       static_cast<double>(flood.load()) / 10.0, static_cast<unsigned long long>(sse_bytes), idle_kb,
-      peak_kb, peak_kb - idle_kb);
+      peak_kb, peak_kb - idle_kb, loadavg[0], loadavg[1], loadavg[2]);
   EXPECT_EQ(lost, 0u) << "honest clients lost frames";
-  EXPECT_GT(messages, 4u * 5000u) << "honest clients got too few frames";
+  // Every client gets at least 80 % of the 10 s of frames (the rest is the
+  // time their subscription and the attack take to start and stop).
+  EXPECT_GT(messages, static_cast<std::uint64_t>(4 * kRateHz * 10 * 8 / 10))
+      << "honest clients got too few frames";
+  EXPECT_LE(percentile(p99s, 0.5), kP99BoundUs) << "honest clients' latency grew under attack";
   EXPECT_GT(sse_bytes, 0u);
   EXPECT_GT(flood.load(), 100u);
   // The bound: 400 connections' buffers (SSE queue 64 frames, replies 1 MiB

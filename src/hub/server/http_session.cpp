@@ -139,7 +139,7 @@ class HttpSession : public FrameConsumer,
   // Server-Sent Events: one orientation event per `decimation` frames.
   void offer(const FrameEvent& ev) override {
     std::lock_guard lock(mu_);
-    if (shut_ || ev.frame->tick % sse_decimation_ != 0) return;
+    if (shut_ || (ev.frame->tick + sse_phase_) % sse_decimation_ != 0) return;
     sse_frames_.push_back(ev.frame);
     if (sse_frames_.size() > kSseQueue) sse_frames_.pop_front();
     if (!sse_posted_) {
@@ -419,7 +419,13 @@ class HttpSession : public FrameConsumer,
     if (bad || hz < kMinSseHz || hz > kMaxSseHz)
       return refuse(http::status::bad_request, "hz must be a number from 1 to 100");
     const double rate = std::max(1.0, srv_.pipeline.status().rate_hz);
-    sse_decimation_ = std::max<std::uint64_t>(1, static_cast<std::uint64_t>(rate / hz));
+    {
+      std::lock_guard lock(mu_);
+      sse_decimation_ = std::max<std::uint64_t>(1, static_cast<std::uint64_t>(rate / hz));
+      // Streams at the same rate take turns: with N streams each tick carries
+      // about N / decimation of their events, not all N every decimation-th tick.
+      sse_phase_ = srv_.sse_streams_started++ % sse_decimation_;
+    }
     streaming_ = true;
     ++srv_.clients;
     sse_out_ =
@@ -427,6 +433,35 @@ class HttpSession : public FrameConsumer,
         "Connection: close\r\nX-Content-Type-Options: nosniff\r\n\r\n";
     srv_.pipeline.add_consumer(shared_from_this());
     sse_pump();
+  }
+
+  // The event of one frame, from the server's cache when another stream has
+  // already encoded it.
+  std::shared_ptr<const std::string> sse_event(const std::shared_ptr<const Frame>& f) {
+    for (const auto& e : srv_.sse_cache)
+      if (e.frame == f) return e.text;
+    // nodes: [w,x,y,z] sensor to ENU; imu: calibrated gyro (rad/s), accel
+    // (m/s^2), mag (uT); flags: the filter's fusion::SampleFlag bits.
+    json nodes = json::array(), imu = json::array(), flags = json::array();
+    for (const auto& n : f->nodes) {
+      nodes.push_back({n.quat[0], n.quat[1], n.quat[2], n.quat[3]});
+      imu.push_back({n.gyr[0], n.gyr[1], n.gyr[2], n.acc[0], n.acc[1], n.acc[2], n.mag[0], n.mag[1],
+                     n.mag[2]});
+      flags.push_back(n.filter_flags);
+    }
+    json ev = {{"tick", f->tick},
+               {"time_ns", f->time_ns},
+               {"nodes", nodes},
+               {"imu", imu},
+               {"flags", flags}};
+    // body: the live body model's joint angles and stick figure of this
+    // same tick (docs/protocol.md), when the hub runs one.
+    if (const LiveBody* b = srv_.control.live_body())
+      if (json p = b->pose(*f); !p.is_null()) ev["body"] = std::move(p);
+    auto text = std::make_shared<const std::string>("data: " + proto::dump_json(ev) + "\n\n");
+    srv_.sse_cache[srv_.sse_cache_next] = {f, text};
+    srv_.sse_cache_next = (srv_.sse_cache_next + 1) % srv_.sse_cache.size();
+    return text;
   }
 
   void sse_pump() {
@@ -437,27 +472,7 @@ class HttpSession : public FrameConsumer,
       sse_posted_ = false;
       frames.swap(sse_frames_);
     }
-    for (const auto& f : frames) {
-      // nodes: [w,x,y,z] sensor to ENU; imu: calibrated gyro (rad/s), accel
-      // (m/s^2), mag (uT); flags: the filter's fusion::SampleFlag bits.
-      json nodes = json::array(), imu = json::array(), flags = json::array();
-      for (const auto& n : f->nodes) {
-        nodes.push_back({n.quat[0], n.quat[1], n.quat[2], n.quat[3]});
-        imu.push_back({n.gyr[0], n.gyr[1], n.gyr[2], n.acc[0], n.acc[1], n.acc[2], n.mag[0],
-                       n.mag[1], n.mag[2]});
-        flags.push_back(n.filter_flags);
-      }
-      json ev = {{"tick", f->tick},
-                 {"time_ns", f->time_ns},
-                 {"nodes", nodes},
-                 {"imu", imu},
-                 {"flags", flags}};
-      // body: the live body model's joint angles and stick figure of this
-      // same tick (docs/protocol.md), when the hub runs one.
-      if (const LiveBody* b = srv_.control.live_body())
-        if (json p = b->pose(*f); !p.is_null()) ev["body"] = std::move(p);
-      sse_out_ += "data: " + proto::dump_json(ev) + "\n\n";
-    }
+    for (const auto& f : frames) sse_out_ += *sse_event(f);
     if (sse_out_.empty()) return;
     sse_wbuf_.swap(sse_out_);
     sse_out_.clear();
@@ -484,7 +499,7 @@ class HttpSession : public FrameConsumer,
 
   std::mutex mu_;
   std::deque<std::shared_ptr<const Frame>> sse_frames_;
-  std::uint64_t sse_decimation_ = 40;
+  std::uint64_t sse_decimation_ = 40, sse_phase_ = 0;
   bool sse_posted_ = false, shut_ = false;
 };
 

@@ -272,7 +272,7 @@ json HubControl::dispatch(const proto::Request& r) {
 bool HubControl::wait_applied() {
   const PipelineStatus s = pipeline_.status();
   if (!s.running || s.ended) return false;
-  return pipeline_.wait_for_ticks(s.ticks + 2, std::chrono::milliseconds(250));
+  return pipeline_.wait_for_ticks(s.ticks + 2, opt_.apply_wait);
 }
 
 json HubControl::start_recording(const std::filesystem::path& path) {

@@ -1,6 +1,7 @@
 // Private to the server: what its sessions share.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <boost/asio.hpp>
 #include <memory>
@@ -64,6 +65,19 @@ struct Server::Impl {
     auto counter = open_connections;
     return ConnectionSlot(static_cast<void*>(counter.get()), [counter](void*) { --*counter; });
   }
+
+  /// The Server-Sent Events text of the frames most recently sent to a page,
+  /// shared by every stream: an event is encoded (with its body pose) once
+  /// per frame, not once per stream. Used on the I/O thread only.
+  struct SseEvent {
+    std::shared_ptr<const Frame> frame;
+    std::shared_ptr<const std::string> text;
+  };
+  std::array<SseEvent, 8> sse_cache;
+  std::size_t sse_cache_next = 0;
+  /// Streams started so far: each one's phase in its decimation, so that
+  /// the streams' events spread over the ticks instead of all falling on one.
+  std::uint64_t sse_streams_started = 0;
 
   std::mutex sessions_mutex;
   std::vector<std::weak_ptr<Closable>> sessions;

@@ -5,6 +5,7 @@
 // is a reply {"ok": false, "error": "..."}, never an exception.
 #pragma once
 
+#include <chrono>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -33,6 +34,10 @@ struct ControlOptions {
   std::filesystem::path record_dir = ".";  // where record_start's file names go
   std::size_t record_queue_frames = 4000;  // 4 s at 1 kHz of slack for a slow disk
   SinkFactory sink_factory = csv_sink_factory();
+  /// How long the reply to set_rate or set_filter waits for the change to
+  /// take effect (two ticks: 20 ms at 100 Hz), so that a status right after
+  /// it shows the new values; past it the reply says "applied": false.
+  std::chrono::milliseconds apply_wait{250};
 };
 
 class HubControl {
