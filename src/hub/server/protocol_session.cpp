@@ -172,8 +172,6 @@ class ProtocolSession : public FrameConsumer,
                     {"max_message", proto::kMaxClientMessage},
                     {"nodes", srv_.control.nodes_json()}};
       send(proto::MsgType::kHello, proto::dump_json(reply));
-      srv_.pipeline.add_consumer(shared_from_this());
-      registered_ = true;
       return;
     }
     if (m.type != proto::MsgType::kRequest)
@@ -248,12 +246,20 @@ class ProtocolSession : public FrameConsumer,
         throw std::invalid_argument("field 'decimation' must be an integer from 1 to 100000");
       s.decimation = static_cast<std::uint32_t>(d->get<std::uint64_t>());
     }
-    std::lock_guard lock(mu_);
-    if (subs_.size() >= kMaxSubscriptions)
-      throw std::invalid_argument("at most " + std::to_string(kMaxSubscriptions) +
-                                  " subscriptions per connection");
-    s.id = next_sub_++;
-    subs_.push_back(s);
+    {
+      std::lock_guard lock(mu_);
+      if (subs_.size() >= kMaxSubscriptions)
+        throw std::invalid_argument("at most " + std::to_string(kMaxSubscriptions) +
+                                    " subscriptions per connection");
+      s.id = next_sub_++;
+      subs_.push_back(s);
+    }
+    // Frames are offered from the first subscription on: a connection that
+    // never subscribes costs the acquisition thread nothing per tick.
+    if (!registered_) {
+      registered_ = true;
+      srv_.pipeline.add_consumer(shared_from_this());
+    }
     return {{"subscription", s.id}, {"stream", name}, {"decimation", s.decimation}};
   }
 
