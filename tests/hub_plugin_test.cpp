@@ -27,13 +27,11 @@ namespace {
 namespace fs = std::filesystem;
 
 // Each test plugin runs in its own mimu-plugin-host process. These tests
-// wait for every frame's answer (reply_wait of 5 s) and for every load's
-// (load_wait as long as load_timeout), so that values and failures come at
-// the frame or the load that caused them even on a loaded machine.
+// wait for every frame's answer (reply_wait of 5 s), so that values and
+// failures come at the frame that caused them even on a loaded machine.
 PluginLimits waiting_limits() {
   PluginLimits l;
   l.reply_wait = std::chrono::seconds(5);
-  l.load_wait = l.load_timeout;
   return l;
 }
 
@@ -157,53 +155,6 @@ TEST(PluginHost, FailingAndThrowingPluginsAreUnloadedAndTheOthersGoOn) {
   EXPECT_GT(tremor_values, 0u);  // the good plugin kept running
 }
 
-// load() runs on the hub's only I/O thread. A plugin host process that
-// takes a second to start (a loaded machine, a cold disk) holds it up for
-// load_wait only: the plugin is listed as starting, process() takes the
-// process's answer when it comes and the plugin's values follow; a create
-// that fails after load() returned is reported by process() and unloaded.
-TEST(PluginHost, ASlowlyStartingHostProcessHoldsUpTheLoadForLoadWaitOnly) {
-  const fs::path dir = fs::temp_directory_path() / ("mimu_slow_host_" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  const fs::path host_exe = fs::path(MIMU_CLI_PATH).parent_path() / "mimu-plugin-host";
-  const fs::path slow = dir / "slow-host";
-  { std::ofstream(slow) << "#!/bin/sh\nsleep 1\nexec '" << host_exe.string() << "' \"$@\"\n"; }
-  fs::permissions(slow, fs::perms::owner_all);
-  PluginLimits l = waiting_limits();
-  l.load_wait = std::chrono::milliseconds(50);
-  PluginHost host({MIMU_PLUGIN_DIR, MIMU_TEST_PLUGIN_DIR}, slow, l);
-  const auto t0 = std::chrono::steady_clock::now();
-  const PluginInfo good = host.load("failing", {{"fail_at", 1000000}}, 1, 100.0);
-  const PluginInfo bad = host.load("failing", {{"fail_create", 1}}, 1, 100.0);
-  const auto took = std::chrono::steady_clock::now() - t0;
-  EXPECT_LT(took, std::chrono::milliseconds(500)) << "two loads held the caller for the start";
-  EXPECT_TRUE(good.starting);
-  EXPECT_TRUE(bad.starting);
-  ASSERT_EQ(host.list().size(), 2u);
-  EXPECT_NE(good.id, bad.id);
-  std::vector<DerivedValue> out;
-  std::vector<std::string> failures;
-  std::size_t values = 0;
-  std::uint64_t t = 0;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  while (values < 10 && std::chrono::steady_clock::now() < until) {
-    out.clear();
-    host.process(make_frame(1, t++, 100.0), out, failures);
-    for (const auto& v : out) values += v.plugin_id == good.id ? 1 : 0;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  EXPECT_GE(values, 10u) << "the slowly started plugin never ran";
-  ASSERT_EQ(failures.size(), 1u) << (failures.empty() ? "" : failures.back());
-  EXPECT_NE(failures[0].find(bad.id), std::string::npos) << failures[0];
-  EXPECT_NE(failures[0].find("asked to fail in create"), std::string::npos) << failures[0];
-  EXPECT_NE(failures[0].find("unloaded"), std::string::npos) << failures[0];
-  ASSERT_EQ(host.list().size(), 1u);
-  EXPECT_EQ(host.list()[0].id, good.id);
-  EXPECT_FALSE(host.list()[0].starting);
-  EXPECT_EQ(host.list()[0].version, "0.1");
-  fs::remove_all(dir);
-}
-
 TEST(PluginHost, UnloadAndReload) {
   PluginHost host = make_host();
   const PluginInfo a = host.load("cadence", {}, 1, 1000.0);
@@ -270,7 +221,6 @@ TEST(PluginHost, ACrashingPluginIsRestartedThenUnloadedAndTheOthersGoOn) {
 // for a hung plugin either.
 TEST(PluginHost, AHungPluginIsKilledByTheWatchdogAndRestarted) {
   PluginLimits l;
-  l.load_wait = l.load_timeout;
   l.reply_wait = std::chrono::milliseconds(20);
   l.watchdog = std::chrono::milliseconds(200);
   l.first_backoff = std::chrono::milliseconds(10);

@@ -65,7 +65,6 @@ struct HubArgs {
   std::string mqtt;  // broker HOST:PORT to publish orientations to
   std::string mqtt_user, mqtt_password_file, mqtt_ca, mqtt_cert, mqtt_key;
   std::string hub_id = "hub";
-  std::size_t mqtt_backlog = net::PublisherOptions{}.max_backlog_messages;
   std::string sync_master;  // follow this hub's clock (over the broker)
   bool sync_serve = false;  // answer other hubs' clock-sync requests
 };
@@ -217,7 +216,6 @@ int run_hub(const HubArgs& a) {
     }
     net::PublisherOptions po;
     po.hub_id = a.hub_id;
-    po.max_backlog_messages = a.mqtt_backlog;
     po.broker = broker;
     for (const auto& n : nodes) po.node_names.push_back(n.name);
     auto mqtt = std::make_unique<net::MqttFrameSink>(po, sync_follower);
@@ -326,11 +324,6 @@ void add_hub_command(CLI::App& app) {
   cmd->add_option("--mqtt-ca", a->mqtt_ca, "TLS to the broker: its CA certificate (PEM)");
   cmd->add_option("--mqtt-cert", a->mqtt_cert, "TLS client certificate (PEM)");
   cmd->add_option("--mqtt-key", a->mqtt_key, "TLS client key (PEM)");
-  cmd->add_option("--mqtt-backlog", a->mqtt_backlog,
-                  "Messages (10 frames each) kept while the broker is away; past it frames "
-                  "are dropped and counted lost")
-      ->capture_default_str()
-      ->check(CLI::Range(std::size_t{1}, std::size_t{1000000}));
   cmd->add_option("--hub-id", a->hub_id, "This hub's id in the broker's topics")
       ->capture_default_str();
   cmd->add_option("--sync-master", a->sync_master,

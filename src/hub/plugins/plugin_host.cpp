@@ -286,10 +286,8 @@ PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& confi
   p->node_count = node_count;
   p->rate_hz = rate_hz;
   p->spawn(host_exe_);
-  // The process answers the load with the plugin's names or why it failed;
-  // past load_wait the pipeline's process() takes that answer.
-  const auto until = Clock::now() + std::min(limits.load_wait, limits.load_timeout);
-  const bool can_wait_in_process = limits.load_wait < limits.load_timeout;
+  // The process answers the load with the plugin's names or why it failed.
+  const auto until = Clock::now() + limits.load_timeout;
   bool alive = true;
   for (;;) {
     std::optional<wire::Message> m;
@@ -314,13 +312,6 @@ PluginInfo PluginHost::load(const std::string& name, const nlohmann::json& confi
                                            name, p->end_process(std::chrono::milliseconds(1000))));
     }
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
-    if (left.count() <= 0 && can_wait_in_process) {
-      p->info.starting = true;
-      const std::lock_guard lock(mutex_);
-      p->info.id = fmt::format("{}-{}", name, next_id_++);
-      plugins_.push_back(std::move(p));
-      return plugins_.back()->info;
-    }
     if (left.count() <= 0)
       throw std::runtime_error(
           fmt::format("plugin '{}': did not load within {} ms", name, limits.load_timeout.count()));
@@ -431,16 +422,12 @@ void PluginHost::process(const Frame& frame, std::vector<DerivedValue>& out,
         while (auto m = wire::take(p.in)) {
           if (p.state == Loaded::State::kStarting) {
             if (m->type == wire::Type::kLoaded) {
-              const wire::Loaded l = wire::decode_loaded(m->body);
-              p.info.version = l.version;
-              p.info.description = l.description;
-              p.info.starting = false;
               p.state = Loaded::State::kRunning;
               continue;
             }
             if (m->type == wire::Type::kLoadFailed) {
-              report(fmt::format("plugin {} ({}) failed to load{}: {}; unloaded", p.info.id,
-                                 p.info.path, p.info.starting ? "" : " again", m->body),
+              report(fmt::format("plugin {} ({}) failed to load again: {}; unloaded", p.info.id,
+                                 p.info.path, m->body),
                      failures);
               p.remove = true;
               return;
@@ -486,11 +473,7 @@ void PluginHost::process(const Frame& frame, std::vector<DerivedValue>& out,
         take_answers(p);
         if (p.remove || p.state == Loaded::State::kBackoff) continue;
         if (p.state == Loaded::State::kStarting) {
-          if (now - p.since > limits_.load_timeout)
-            restart(p,
-                    fmt::format("did not load{} within {} ms", p.info.starting ? "" : " again",
-                                limits_.load_timeout.count()),
-                    true);
+          if (now - p.since > limits_.load_timeout) restart(p, "did not load again", true);
           ++p.info.frames_skipped;
           continue;
         }

@@ -38,9 +38,6 @@ struct PluginInfo {
   // watchdog), restarts, and frames it did not get because its queue was
   // full or it was restarting.
   std::uint64_t crashes = 0, hangs = 0, restarts = 0, frames_skipped = 0;
-  // Its process has not answered the load yet (load() returned after
-  // load_wait); process() takes the answer when it comes.
-  bool starting = false;
 };
 
 /// How plugin processes are watched (defaults: what the hub uses).
@@ -52,12 +49,7 @@ struct PluginLimits {
   // No answer to a frame for this long: the plugin is hung, its process killed.
   std::chrono::milliseconds watchdog{500};
   std::chrono::milliseconds load_timeout{10000};  // the process starts and create returns
-  // How long load() waits for that answer: it runs on the hub's only I/O
-  // thread, so it returns after at most this (a plugin host starts in a few
-  // milliseconds on an idle machine) and process() takes a later answer; 50
-  // ms stays far below the 256 ms of frames a client's queue holds at 1 kHz.
-  std::chrono::milliseconds load_wait{50};
-  std::chrono::milliseconds first_backoff{100};  // before the first restart; doubles
+  std::chrono::milliseconds first_backoff{100};   // before the first restart; doubles
   std::chrono::milliseconds max_backoff{5000};
   unsigned max_restarts = 5;      // then the plugin is unloaded
   std::size_t queue_frames = 64;  // frames sent and not yet answered, per plugin
@@ -91,9 +83,6 @@ class PluginHost {
   /// and creates an instance with `config`. Throws std::runtime_error naming
   /// the plugin for a refused name ('/', '\\', "..", empty), a plugin not
   /// found, a wrong ABI version, a missing entry point or a failed create.
-  /// Returns after at most load_wait: a process that has not answered by
-  /// then is listed as `starting`, and a failure it reports later goes to
-  /// process()'s `failures` (the plugin is then unloaded).
   PluginInfo load(const std::string& name, const nlohmann::json& config, std::size_t node_count,
                   double rate_hz);
   /// Destroys the instance and closes the library; throws for an unknown id.
