@@ -28,10 +28,15 @@ function(mimu_layer name)
   if(sources)
     add_library(${target} STATIC ${sources})
     target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:mimu_warnings> ${L_PRIVATE_DEPS})
-    # Not config: its sources are what clang-tidy reads (scripts/test.sh), and
-    # clang cannot read GCC's precompiled header.
-    if(NOT name STREQUAL "config")
+    # One precompiled header for every layer from io up: their compile flags
+    # are the same, and building one per layer cost about 10 s of CPU each
+    # (a seventh of a fresh build). Not config: its sources are what
+    # clang-tidy reads (scripts/test.sh), and clang cannot read GCC's
+    # precompiled header.
+    if(name STREQUAL "io")
       mimu_use_pch(${target})
+    elseif(MIMU_PCH AND NOT name STREQUAL "config")
+      target_precompile_headers(${target} REUSE_FROM mimu_io)
     endif()
     set(scope PUBLIC)
   else()

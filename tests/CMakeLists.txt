@@ -98,6 +98,15 @@ if(Python3_Interpreter_FOUND)
   add_test(NAME api_doc COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_api_doc.py
                                 ${PROJECT_SOURCE_DIR})
 endif()
+# A parameter struct with a field its table lacks does not compile
+# (fusion/params_table.hpp's static_assert).
+get_target_property(mimu_eigen_includes Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+add_test(NAME params_table_complete
+         COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -I${PROJECT_SOURCE_DIR}/include
+                 -I${mimu_eigen_includes}
+                 ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/params_table_missing_row.cpp)
+set_tests_properties(params_table_complete PROPERTIES
+                     PASS_REGULAR_EXPRESSION "a TwoFieldParams field has no row here")
 # One version number: CHANGELOG.md's newest entry and `mimu --version` name
 # the project's version.
 add_test(NAME version
@@ -109,6 +118,14 @@ add_test(NAME version
 if(Python3_Interpreter_FOUND)
   add_test(NAME docs_options COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_docs.py
                                      $<TARGET_FILE:mimu_cli> ${PROJECT_SOURCE_DIR})
+  # docs/params.md and the Python stub's parameter TypedDicts are what the
+  # parameter tables print (`mimu params`).
+  add_test(NAME params_doc COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_generated.py
+                                   ${PROJECT_SOURCE_DIR}/docs/params.md "<!-- begin: mimu params --markdown -->"
+                                   "<!-- end: mimu params -->" -- $<TARGET_FILE:mimu_cli> params --markdown)
+  add_test(NAME params_stub COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_generated.py
+                                    ${PROJECT_SOURCE_DIR}/python/mimu/_mimu.pyi "# begin: mimu params --python-stub"
+                                    "# end: mimu params" -- $<TARGET_FILE:mimu_cli> params --python-stub)
   # A hub client written from docs/protocol.md alone, against a real hub.
   add_test(NAME docs_client COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/docs_client.py
                                     $<TARGET_FILE:mimu_cli>)

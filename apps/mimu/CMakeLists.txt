@@ -6,8 +6,10 @@ if(MIMU_BUILD_BENCH)
   target_link_libraries(mimu_cli PRIVATE mimu_bench_lib)
   target_compile_definitions(mimu_cli PRIVATE MIMU_HAVE_BENCH=1)
 endif()
-target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_BROAD_DIR="${MIMU_BROAD_DIR}"
-                                           MIMU_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(mimu_cli PRIVATE MIMU_DEFAULT_BROAD_DIR="${MIMU_BROAD_DIR}")
+# Only main.cpp prints the version: a version bump recompiles one file.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/main.cpp PROPERTIES
+                            COMPILE_DEFINITIONS MIMU_VERSION="${PROJECT_VERSION}")
 install(TARGETS mimu_cli RUNTIME DESTINATION bin)
 mimu_use_pch(mimu_cli <CLI/CLI.hpp>)
 target_compile_definitions(mimu_cli PRIVATE MIMU_BODY_MODEL_DIR="${PROJECT_SOURCE_DIR}/config/body")

@@ -15,6 +15,7 @@ namespace mimu::cli {
 void add_eval_command(CLI::App& app);
 void add_fuse_command(CLI::App& app);
 void add_tune_command(CLI::App& app);
+void add_params_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_ablation_command(CLI::App& app);
 void add_demo_command(CLI::App& app);

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   mimu::cli::add_fuse_command(app);
   mimu::cli::add_eval_command(app);
   mimu::cli::add_tune_command(app);
+  mimu::cli::add_params_command(app);
   mimu::cli::add_bench_command(app);
   mimu::cli::add_ablation_command(app);
   mimu::cli::add_demo_command(app);

@@ -37,6 +37,7 @@ from ._mimu import (  # noqa: F401  (the public API, re-exported)
     calibrate_gyroscope,
     calibrate_magnetometer,
     default_params,
+    describe_params,
     detect_static,
     error_angles,
     euler_zxy,

@@ -6,7 +6,7 @@ in seconds (float) or nanoseconds (int64).
 """
 
 from os import PathLike
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -27,8 +27,117 @@ class IoError(OSError):
 
 # Filters -------------------------------------------------------------------
 
+# The parameter files' fields, one TypedDict per table (docs/params.md); any
+# subset may be given.
+# begin: mimu params --python-stub
+AdaptiveVarianceParams = TypedDict(
+    "AdaptiveVarianceParams",
+    {"variance": float, "scale": float, "threshold": float},
+    total=False,
+)
+RobustParams = TypedDict(
+    "RobustParams",
+    {
+        "use_magnetometer": bool,
+        "tau_acc": float,
+        "acc_butterworth": bool,
+        "tau_mag": float,
+        "acc_reject": float,
+        "bias_at_rest": bool,
+        "bias_in_motion": bool,
+        "bias_sigma_init_dps": float,
+        "bias_drift_dps": float,
+        "bias_motion_noise": float,
+        "bias_rest_noise": float,
+        "bias_tau_lp": float,
+        "bias_motion_heading": bool,
+        "bias_max_dps": float,
+        "rest_gyr_threshold_dps": float,
+        "rest_acc_threshold": float,
+        "rest_tau_lp": float,
+        "rest_min_duration_s": float,
+        "mag_rejection": bool,
+        "mag_norm_threshold": float,
+        "mag_dip_threshold_deg": float,
+        "mag_innovation_threshold_deg": float,
+        "mag_ref_tau": float,
+        "mag_ref_learn_s": float,
+        "mag_min_undisturbed_s": float,
+        "mag_max_rejection_s": float,
+        "mag_new_field_tau": float,
+        "mag_fast_tau": float,
+        "mag_fast_duration_s": float,
+        "mag_confidence_norm": float,
+        "mag_confidence_dip_deg": float,
+        "start_from_first_sample": bool,
+    },
+    total=False,
+)
+Ekf2Params = TypedDict(
+    "Ekf2Params",
+    {
+        "q": AdaptiveVarianceParams,
+        "ra_init": AdaptiveVarianceParams,
+        "ra": AdaptiveVarianceParams,
+        "rm_init": AdaptiveVarianceParams,
+        "rm_residual": AdaptiveVarianceParams,
+        "rm_inclination": AdaptiveVarianceParams,
+        "rm_limit": float,
+        "p0": float,
+        "init_duration_s": float,
+        "start_from_first_sample": bool,
+    },
+    total=False,
+)
+Ekf1Params = TypedDict(
+    "Ekf1Params",
+    {
+        "q_variance": float,
+        "ra_variance": float,
+        "rm_variance": float,
+        "p0": float,
+        "init_duration_s": float,
+        "start_from_first_sample": bool,
+    },
+    total=False,
+)
+MadgwickParams = TypedDict(
+    "MadgwickParams",
+    {
+        "beta": float,
+        "original_form": bool,
+        "start_from_first_sample": bool,
+        "broad_start": bool,
+    },
+    total=False,
+)
+MahonyParams = TypedDict(
+    "MahonyParams",
+    {
+        "kp": float,
+        "ki": float,
+        "start_from_first_sample": bool,
+        "broad_start": bool,
+    },
+    total=False,
+)
+GyroBiasParams = TypedDict(
+    "GyroBiasParams",
+    {
+        "max_duration_s": float,
+        "min_duration_s": float,
+        "gyr_threshold": float,
+        "acc_threshold": float,
+        "motion_samples": int,
+    },
+    total=False,
+)
+# end: mimu params
+
 def filter_names() -> List[str]: ...
 def default_params(name: str) -> Dict[str, Any]: ...
+def describe_params(name: str) -> List[Dict[str, Any]]:
+    """The rows of a parameter table: name, type, default, bound, unit, doc."""
 def uses_static_gyro_bias_by_default(name: str) -> bool: ...
 
 class Filter:

@@ -160,6 +160,12 @@ void bind_filters(pyb::module_& m) {
       pyb::arg("name"),
       "The full parameter set of filter `name` with its defaults, as a dict. Raises ParamError "
       "for an unknown name.");
+  m.def(
+      "describe_params",
+      [](const std::string& name) { return object_from(fusion::describe_params(name)); },
+      pyb::arg("name"),
+      "The rows of a parameter table (a filter's name or 'gyro_bias'): name, type, default, "
+      "bound, unit, doc; the table that reads and writes parameter files (docs/params.md).");
   m.def("uses_static_gyro_bias_by_default", &fusion::uses_static_gyro_bias_by_default,
         pyb::arg("name"),
         "Whether run_filter precedes this filter with the in-field static gyro bias by default "

@@ -86,3 +86,28 @@ def test_ekf_state_has_the_adaptive_terms(trial01):
 
 def test_flag_names():
     assert mimu.flag_names(mimu.FLAGS["acc_used"] | mimu.FLAGS["rest"]) == ["acc_used", "rest"]
+
+
+def test_parameter_tables_describe_every_default():
+    # The table that reads parameter files is the one described: every
+    # default it reports is what the filter is built with.
+    for name in mimu.filter_names():
+        rows = mimu.describe_params(name)
+        defaults = mimu.default_params(name)
+        for row in rows:
+            node = defaults
+            for part in row["name"].split("."):
+                node = node[part]
+            assert node == row["default"], row["name"]
+            assert row["doc"], row["name"]
+        top = {r["name"].split(".")[0] for r in rows}
+        assert top == set(defaults)
+    with pytest.raises(mimu.ParamError, match="gyro_bias"):
+        mimu.describe_params("nosuchtable")
+
+
+def test_a_bound_in_the_table_is_enforced():
+    with pytest.raises(mimu.ParamError, match=r"robust\.tau_mag: must be >= 0"):
+        mimu.Filter("robust", {"tau_mag": -1.0})
+    with pytest.raises(mimu.ParamError, match=r"ekf2\.q\.variance: must be > 0"):
+        mimu.Filter("ekf2", {"q": {"variance": 0.0}})

@@ -7,13 +7,14 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <string_view>
 
 namespace mimu::calib {
 namespace {
 const char* const kAxis[3] = {"x", "y", "z"};
 
-void check(GateResult& g, bool ok, std::string line) {
-  (ok ? g.passed : g.failed).push_back(std::move(line));
+void check(GateResult& g, bool ok, std::string_view line) {
+  (ok ? g.passed : g.failed).emplace_back(line);
 }
 
 /// Scale (|S_ii - 1|) and cross-axis (|S_ij|) of S against the class limits.

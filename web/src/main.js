@@ -346,7 +346,7 @@ function buildAnglePlots(model) {
   const what = ['flexion / extension', 'ab- / adduction', 'axial rotation'];
   for (let k = 0; k < 3; k++) {
     const series = model.joints.map((j, i) => ({ label: `${j.name} ${j.channels[k]}`, stroke: COLORS[i % COLORS.length], width: 1.5 }));
-    makePlot(`joint angles: ${what[k]}`, series, () => [bhist.t, ...bhist.a[k]], { ylabel: 'angle (°)', height: 140 }, anglePlots, $('angleplots'));
+    makePlot(`joint angles: ${what[k]}`, series, () => [bhist.t, ...bhist.a[k]], { ylabel: 'angle (°)', height: 220, yaxis: { space: 24 } }, anglePlots, $('angleplots'));
   }
 }
 

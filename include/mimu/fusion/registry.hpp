@@ -13,6 +13,7 @@
 #include "mimu/fusion/madgwick.hpp"
 #include "mimu/fusion/mahony.hpp"
 #include "mimu/fusion/paper_ekf.hpp"
+#include "mimu/fusion/params_table.hpp"
 #include "mimu/fusion/robust.hpp"
 #include "mimu/fusion/static_gyro_bias.hpp"
 
@@ -40,6 +41,16 @@ bool skips_repeated_magnetometer_by_default(const std::string& name);
 
 /// The full parameter set of a filter with its defaults, as JSON.
 nlohmann::json default_params(const std::string& name);
+
+/// The rows of a parameter table (a filter's name, or "gyro_bias"), in the
+/// struct's order, each {"name", "type" (bool/int/number), "default",
+/// "bound" (any/>=0/>0), "unit", "doc"}; an adaptive variance's three numbers
+/// are rows of their own ("q.variance", ...). What `mimu params` prints and
+/// the Python stub's TypedDicts are generated from.
+nlohmann::json describe_params(const std::string& name);
+
+/// Names describe_params accepts: filter_names(), then "gyro_bias".
+const std::vector<std::string>& params_table_names();
 
 /// Builds a filter; `params` may hold any subset of default_params(name).
 template <typename T>

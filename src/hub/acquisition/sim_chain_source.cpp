@@ -1,5 +1,7 @@
 #include "mimu/hub/acquisition/sim_chain_source.hpp"
 
+#include <fmt/format.h>
+
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -45,7 +47,7 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
     const std::size_t seg = static_cast<std::size_t>(i) % segments_.size();
     const int chain = i / static_cast<int>(segments_.size());
     NodeInfo ni;
-    ni.name = sc.nodes[seg].name + (chain > 0 ? "." + std::to_string(chain) : "");
+    ni.name = chain > 0 ? fmt::format("{}.{}", sc.nodes[seg].name, chain) : sc.nodes[seg].name;
     ni.model = "sim " + c.sensor_preset;
     ni.serial = "sim-" + std::to_string(opt.seed) + "-" + std::to_string(i);
     info_.push_back(ni);
