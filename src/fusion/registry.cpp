@@ -40,13 +40,19 @@ void read_fields(const json& j, const std::string& path, const std::array<ParamF
                  P& p) {
   if (j.is_null()) return;
   if (!j.is_object()) throw ParamError(fmt::format("{}: expected a JSON object", path));
-  for (const auto& [key, value] : j.items()) {
+  // Iterators, not a structured binding: clang 14 (clang-tidy) cannot
+  // capture a binding in the lambda below.
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string& key = it.key();
+    const json& value = it.value();
     const auto row = std::find_if(fields.begin(), fields.end(),
                                   [&key](const ParamField<P>& f) { return f.name == key; });
     if (row == fields.end())
       throw ParamError(
           fmt::format("{}: unknown field '{}' (known: {})", path, key, known_names(fields)));
-    const std::string where = path + "." + key;
+    std::string where = path;
+    where += '.';
+    where += key;
     std::visit(
         [&](auto member) {
           using V = std::remove_reference_t<decltype(p.*member)>;
