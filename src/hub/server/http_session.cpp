@@ -139,7 +139,7 @@ class HttpSession : public FrameConsumer,
   // Server-Sent Events: one orientation event per `decimation` frames.
   void offer(const FrameEvent& ev) override {
     std::lock_guard lock(mu_);
-    if (shut_ || (ev.frame->tick + sse_phase_) % sse_decimation_ != 0) return;
+    if (shut_ || ev.frame->tick % sse_decimation_ != 0) return;
     sse_frames_.push_back(ev.frame);
     if (sse_frames_.size() > kSseQueue) sse_frames_.pop_front();
     if (!sse_posted_) {
@@ -421,10 +421,9 @@ class HttpSession : public FrameConsumer,
     const double rate = std::max(1.0, srv_.pipeline.status().rate_hz);
     {
       std::lock_guard lock(mu_);
+      // Every stream's events fall on the same ticks (multiples of its
+      // decimation), so that two streams can be compared tick by tick.
       sse_decimation_ = std::max<std::uint64_t>(1, static_cast<std::uint64_t>(rate / hz));
-      // Streams at the same rate take turns: with N streams each tick carries
-      // about N / decimation of their events, not all N every decimation-th tick.
-      sse_phase_ = srv_.sse_streams_started++ % sse_decimation_;
     }
     streaming_ = true;
     ++srv_.clients;
@@ -499,7 +498,7 @@ class HttpSession : public FrameConsumer,
 
   std::mutex mu_;
   std::deque<std::shared_ptr<const Frame>> sse_frames_;
-  std::uint64_t sse_decimation_ = 40, sse_phase_ = 0;
+  std::uint64_t sse_decimation_ = 40;
   bool sse_posted_ = false, shut_ = false;
 };
 

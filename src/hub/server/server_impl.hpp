@@ -75,9 +75,6 @@ struct Server::Impl {
   };
   std::array<SseEvent, 8> sse_cache;
   std::size_t sse_cache_next = 0;
-  /// Streams started so far: each one's phase in its decimation, so that
-  /// the streams' events spread over the ticks instead of all falling on one.
-  std::uint64_t sse_streams_started = 0;
 
   std::mutex sessions_mutex;
   std::vector<std::weak_ptr<Closable>> sessions;
