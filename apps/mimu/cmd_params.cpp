@@ -112,10 +112,22 @@ void run_params(const ParamsArgs& a) {
     return;
   }
   if (a.python_stub) {
+    // The adaptive variance's fields, from the rows of its first use (EKF#2's
+    // "q.variance", ...), not written here a second time.
+    std::string fields, group;
+    for (const auto& r : fusion::describe_params("ekf2")) {
+      const std::string field = r["name"].get<std::string>();
+      const auto dot = field.find('.');
+      if (dot == std::string::npos) continue;
+      if (group.empty()) group = field.substr(0, dot);
+      if (field.compare(0, dot, group) != 0) break;
+      fields += fmt::format("{}\"{}\": {}", fields.empty() ? "" : ", ", field.substr(dot + 1),
+                            type_name_for_python(r["type"].get<std::string>()));
+    }
     fmt::print(
-        "AdaptiveVarianceParams = TypedDict(\n    \"AdaptiveVarianceParams\",\n"
-        "    {{\"variance\": float, \"scale\": float, \"threshold\": float}},\n"
-        "    total=False,\n)\n");
+        "AdaptiveVarianceParams = TypedDict(\n    \"AdaptiveVarianceParams\",\n    {{{}}},\n"
+        "    total=False,\n)\n",
+        fields);
   }
   for (const auto& n : names) {
     const nlohmann::json rows = fusion::describe_params(n);
