@@ -152,13 +152,29 @@ struct OpticalSide {
 };
 
 /// Pearson correlation of optical rate norms with the IMU's at t - offset.
+/// The offset searches call this about a thousand times per alignment over
+/// every optical frame, so it walks the IMU samples once (the query times
+/// increase with the frames) and interpolates in scalars: the same
+/// arithmetic as `ImuSide::gyr_at`, without its per-call search.
 double rate_correlation(const ImuSide& imu, const OpticalSide& o, double offset) {
   double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
   std::size_t n = 0;
-  Vector3d w;
+  const std::vector<double>& t = imu.t;
+  const std::size_t last = t.size() - 2;
+  std::size_t i = 0;
   for (std::size_t j = 0; j < o.mid_t.size(); ++j) {
-    if (!imu.gyr_at(o.mid_t[j] - offset, w)) continue;
-    const double x = o.mid_norm[j], y = w.norm();
+    const double s = o.mid_t[j] - offset;
+    if (!(s >= t.front() && s <= t.back())) continue;
+    while (i < last && t[i + 1] <= s) ++i;
+    const double h = t[i + 1] - t[i];
+    const double u = h > 0 ? (s - t[i]) / h : 0.0;
+    const Vector3d& a = imu.gyr[i];
+    const Vector3d& b = imu.gyr[i + 1];
+    const double wx = (1 - u) * a.x() + u * b.x();
+    const double wy = (1 - u) * a.y() + u * b.y();
+    const double wz = (1 - u) * a.z() + u * b.z();
+    if (!std::isfinite(wx) || !std::isfinite(wy) || !std::isfinite(wz)) continue;
+    const double x = o.mid_norm[j], y = std::sqrt(wx * wx + wy * wy + wz * wz);
     sx += x;
     sy += y;
     sxx += x * x;
