@@ -20,6 +20,9 @@
 #    `tsan`: hub, net, security, clock model) and the CLI they start, and
 #    their run. MIMU_TEST_TSAN=0 leaves it out (a quicker local run).
 #
+# The Python and ThreadSanitizer trees compile at nice 19 while stage 2's
+# CTests run; their tests follow once both are done.
+#
 # MIMU_TEST_JOBS sets the parallelism (default 2, the machine's cores);
 # MIMU_TEST_CTEST_JOBS that of the sanitizer suite (default one more: most of
 # its tests spend their time waiting on a hub, a broker or a browser). The
@@ -55,28 +58,49 @@ tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
 "$tidy" -p build-test --quiet --warnings-as-errors='*' --extra-arg=-Wno-unknown-warning-option \
   src/fusion/registry.cpp src/sensor/calibration.cpp src/sensor/calibration_image.cpp
 cmake --build build-test -j"$jobs"
-stage "CTest (ASan/UBSan)"
-seed_costs build-test
-ctest --test-dir build-test --output-on-failure -j"$ctest_jobs"
+# The Python module's and the ThreadSanitizer tree's compiles run while the
+# sanitizer suite runs, at the lowest CPU priority (nice 19: about 1.5 % of
+# a core while a test wants it): many of the suite's tests wait on a hub, a
+# broker, a simulated sweep or the browser in real time, and the compiles
+# fill those idle moments instead of following the suite.
+background_builds() {
+  # Only the module and the layers it links are compiled again; its tests
+  # run the sanitizer build's CLI.
+  cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=Release -DMIMU_PYTHON=ON \
+    -DPython3_EXECUTABLE=/usr/bin/python3 -DMIMU_BUILD_TESTS=OFF -DMIMU_BUILD_BENCH=OFF \
+    -DMIMU_FIRMWARE=OFF -DMIMU_WEB=OFF -DMIMU_PYTHON_TEST_CLI="$PWD/build-test/apps/mimu/mimu"
+  cmake --build build-py -j"$jobs" --target mimu_python
+  if [ "${MIMU_TEST_TSAN:-1}" != 0 ]; then
+    cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DMIMU_TSAN=ON \
+      -DMIMU_FIRMWARE=OFF -DMIMU_PYTHON=OFF -DMIMU_WEB=OFF -DMIMU_BUILD_BENCH=OFF
+    cmake --build build-tsan -j"$jobs" --target mimu_cli hub_tests security_tests
+  fi
+}
 
-stage "Python module (Release) and pytest"
-# Only the module and the layers it links are compiled again; its tests run
-# the sanitizer build's CLI.
-cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=Release -DMIMU_PYTHON=ON \
-  -DPython3_EXECUTABLE=/usr/bin/python3 -DMIMU_BUILD_TESTS=OFF -DMIMU_BUILD_BENCH=OFF \
-  -DMIMU_FIRMWARE=OFF -DMIMU_WEB=OFF -DMIMU_PYTHON_TEST_CLI="$PWD/build-test/apps/mimu/mimu"
-cmake --build build-py -j"$jobs" --target mimu_python
+stage "CTest (ASan/UBSan), with the Python and ThreadSanitizer builds at nice 19"
+seed_costs build-test
+(renice -n 19 -p "$BASHPID" > /dev/null && background_builds) > build-test/background-builds.log 2>&1 &
+background=$!
+ctest_status=0
+ctest --test-dir build-test --output-on-failure -j"$ctest_jobs" || ctest_status=$?
+stage "waiting for the Python and ThreadSanitizer builds"
+background_status=0
+wait "$background" || background_status=$?
+if [ "$ctest_status" != 0 ]; then exit "$ctest_status"; fi
+if [ "$background_status" != 0 ]; then
+  tail -n 60 build-test/background-builds.log
+  echo "the Python or ThreadSanitizer build failed (build-test/background-builds.log)" >&2
+  exit "$background_status"
+fi
+
+stage "pytest (Release Python module)"
 ctest --test-dir build-py --output-on-failure
 
 if [ "${MIMU_TEST_TSAN:-1}" = 0 ]; then
   stage "done"
   exit 0
 fi
-stage "ThreadSanitizer build (hub, net)"
-cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DMIMU_TSAN=ON \
-  -DMIMU_FIRMWARE=OFF -DMIMU_PYTHON=OFF -DMIMU_WEB=OFF -DMIMU_BUILD_BENCH=OFF
-cmake --build build-tsan -j"$jobs" --target mimu_cli hub_tests security_tests
 stage "CTest (TSan: hub, net)"
 seed_costs build-tsan
 TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
