@@ -231,6 +231,54 @@ TEST(BodyEval, TheRunningFootIsTrackedOnAStraightPath) {
   }
 }
 
+// On the default 8 m circle the feet are levelled on their stances (the
+// robust filter's stance-phase gravity update, which the body layer can turn
+// on for the feet): the centripetal acceleration that keeps every other
+// segment at about 5.5 deg is absent while a foot stands.
+TEST(BodyEval, TheRunningFootIsTrackedOnTheCircleFromItsStances) {
+  mimu::body::SimSessionOptions o;
+  o.scenario = "running";
+  o.seed = 1;
+  o.rate_hz = 200;
+  o.internal_rate_hz = 2000;
+  o.walk_s = 12;
+  o.functional_phase = false;
+  o.mount_offset_deg = 20;
+  o.foot_stance_update = true;
+  auto s = mimu::body::simulate_session(
+      mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json"),
+      o);
+  const auto foot_rmse = [&](std::size_t i) {
+    const auto& n = s.nodes[i];
+    const auto& truth = s.recordings[i].ref_quat;
+    double sum = 0;
+    std::size_t count = 0;
+    for (std::size_t k = 0; k < n.size(); ++k) {
+      if (n.time_s[k] < s.full_gait_s + 1.0) continue;
+      const double e = mimu::math::quat_angle_between<double>(n.quat[k], truth[k]) * kRadToDeg;
+      sum += e * e;
+      ++count;
+    }
+    return std::sqrt(sum / static_cast<double>(count));
+  };
+  std::vector<std::size_t> feet;
+  for (std::size_t i = 0; i < s.model.segments.size(); ++i)
+    if (s.model.segments[i].joint_type == mimu::body::JointType::kAnkle) feet.push_back(i);
+  ASSERT_EQ(feet.size(), 2u);
+  std::vector<double> with;
+  for (std::size_t i : feet) with.push_back(foot_rmse(i));
+  mimu::body::refuse_session(s, "robust", true, false);
+  for (std::size_t j = 0; j < feet.size(); ++j) {
+    const double without = foot_rmse(feet[j]);
+    std::printf(
+        "running, 8 m circle: %-8s node orientation RMSE %.2f deg (%.2f without the "
+        "stance update)\n",
+        s.model.segments[feet[j]].name.c_str(), with[j], without);
+    EXPECT_LE(with[j], 5.0) << s.model.segments[feet[j]].name;
+    EXPECT_LT(with[j], without - 1.0) << s.model.segments[feet[j]].name;
+  }
+}
+
 }  // namespace
 
 }  // namespace body_eval_test

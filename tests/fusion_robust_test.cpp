@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <string>
 #include <vector>
@@ -434,6 +435,49 @@ TEST(Robust, KeepsInclinationThroughASustainedAcceleration) {
   }
   EXPECT_LT(worst, 0.5 * 11.5);
   EXPECT_LT(late, 1.0);
+}
+
+/// A foot on a circular track: every 0.7 s stride it stands still for
+/// 0.1 s; in between it turns and carries a centripetal 1.28 m/s^2 that
+/// turns with the heading at 0.4 rad/s (3.2 m/s on an 8 m circle), which
+/// the 3 s low-pass passes at 0.8: about 5 deg of lean. The stance-phase
+/// gravity update levels on the stances, where the specific force is
+/// gravity alone.
+TYPED_TEST(RobustTyped, StanceUpdateLevelsAFootOnACircle) {
+  const auto stance = [](double t) { return std::fmod(t, 0.7) < 0.1; };
+  auto data = testing::simulate(
+      Quatd(1, 0, 0, 0),
+      [&](double t) -> Vec3d {
+        return stance(t) ? Vec3d::Zero() : Vec3d(2.0 * wobble(3.0 * t) + Vec3d(0, 0, 0.4));
+      },
+      30.0, 200.0, 0.002);
+  for (auto& ts : data) {
+    const double t = static_cast<double>(ts.sample.t_ns) * 1e-9;
+    if (stance(t)) continue;
+    const Vec3d c = 1.28 * Vec3d(-std::cos(0.4 * t), -std::sin(0.4 * t), 0);
+    ts.sample.acc += math::rotate_inverse<double>(ts.q, c);
+  }
+  const auto inclination_rms = [&](fusion::RobustParams p) {
+    fusion::RobustFilter<TypeParam> f(p);
+    double sum = 0;
+    std::size_t n = 0;
+    for (const auto& ts : data) {
+      f.update(cast_sample<TypeParam>(ts.sample));
+      if (ts.sample.t_ns < 10'000'000'000) continue;
+      const double e = inclination_error_deg(f.quaternion().template cast<double>(), ts.q);
+      sum += e * e;
+      ++n;
+    }
+    return std::sqrt(sum / static_cast<double>(n));
+  };
+  fusion::RobustParams on;
+  on.stance_update = true;
+  const double without = inclination_rms({}), with = inclination_rms(on);
+  std::printf("foot on a circle: inclination RMSE %.2f deg, with the stance update %.2f deg\n",
+              without, with);
+  // Measured 5.24 and 1.05 deg (float and double alike).
+  EXPECT_GT(without, 4.0);
+  EXPECT_LT(with, 1.5);
 }
 
 TEST(Robust, BadSamplesDoNotReachTheState) {

@@ -71,6 +71,11 @@ RobustParams = TypedDict(
         "mag_confidence_norm": float,
         "mag_confidence_dip_deg": float,
         "start_from_first_sample": bool,
+        "stance_update": bool,
+        "stance_gyr_threshold_dps": float,
+        "stance_acc_threshold": float,
+        "stance_min_duration_s": float,
+        "stance_tau": float,
     },
     total=False,
 )

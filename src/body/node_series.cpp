@@ -26,6 +26,14 @@ NodeSeries fuse_node(const io::Recording& rec, const std::string& name,
   return n;
 }
 
+eval::RunOptions segment_run_options(const BodyModel& model, std::size_t i, eval::RunOptions opt) {
+  const Segment& seg = model.segments.at(i);
+  const bool foot = seg.parent >= 0 && seg.joint_type == JointType::kAnkle;
+  if (foot && opt.filter == "robust" && !opt.params.contains("stance_update"))
+    opt.params["stance_update"] = true;
+  return opt;
+}
+
 std::size_t sample_at(const NodeSeries& n, double t_s) {
   return static_cast<std::size_t>(std::lower_bound(n.time_s.begin(), n.time_s.end(), t_s) -
                                   n.time_s.begin());

@@ -424,10 +424,10 @@ SessionInput read_session(const std::string& in, const BodyModel& model, const N
 }
 
 std::vector<NodeSeries> fuse_session(const SessionInput& s, const BodyModel& model,
-                                     const eval::RunOptions& opt) {
+                                     const eval::RunOptions& opt, bool foot_stance_update) {
   std::vector<NodeSeries> out;
   for (std::size_t i = 0; i < s.recordings.size(); ++i) {
-    eval::RunOptions o = opt;
+    eval::RunOptions o = foot_stance_update ? segment_run_options(model, i, opt) : opt;
     if (s.layout == SessionLayout::kNodeFiles) {
       const fs::path p(s.files[i]);
       const fs::path cal = p.parent_path() / (p.stem().string() + ".calibration.json");

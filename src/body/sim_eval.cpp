@@ -110,6 +110,7 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
     ro.filter = opt.filter;
     ro.calibration = out.calibration;
     ro.use_magnetometer = opt.use_magnetometer;
+    if (opt.foot_stance_update) ro = segment_run_options(model, i, ro);
     s.magnetometer = opt.use_magnetometer;
     s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
     const sim::NodeMount& node = sc.nodes[index[i]];
@@ -140,12 +141,14 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
   return s;
 }
 
-void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer) {
+void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer,
+                    bool foot_stance_update) {
   for_each_node_on_two_threads(s.nodes.size(), [&](std::size_t i) {
     eval::RunOptions ro;
     ro.filter = filter;
     ro.calibration = s.sensor_calibrations[i];
     ro.use_magnetometer = use_magnetometer;
+    if (foot_stance_update) ro = segment_run_options(s.model, i, ro);
     s.magnetometer = use_magnetometer;
     s.nodes[i] = fuse_node(s.recordings[i], s.model.segments[i].node, ro);
   });

@@ -76,8 +76,9 @@ std::vector<std::string> node_files(const std::string& in, const BodyModel& mode
 
 /// Fuses every node. Times are the file's own seconds (time_s, time_ns / 1e9,
 /// or sample / rate from 0); a hub recording's monotonic clock is counted
-/// from its first tick.
+/// from its first tick. With foot_stance_update the feet are fused with the
+/// robust filter's stance-phase gravity update (segment_run_options).
 std::vector<NodeSeries> fuse_session(const SessionInput& s, const BodyModel& model,
-                                     const eval::RunOptions& opt);
+                                     const eval::RunOptions& opt, bool foot_stance_update = false);
 
 }  // namespace mimu::body

@@ -31,6 +31,11 @@ struct SimSessionOptions {
   bool functional_phase = true;
   std::string filter = "robust";
   bool use_magnetometer = true;
+  /// The feet fused with the robust filter's stance-phase gravity update
+  /// (segment_run_options). Off by default: it levels the feet, but not the
+  /// shanks, whose lean the feet then no longer share, so the ankle angles
+  /// come out worse (docs/body.md).
+  bool foot_stance_update = false;
 };
 
 struct SimSession {
@@ -57,8 +62,10 @@ Quatd sim_to_isb();
 /// segments as nodes (config/body/lower_body.json).
 SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt);
 
-/// Fuses the session's recordings again with another filter.
-void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer = true);
+/// Fuses the session's recordings again with another filter (the feet with
+/// the stance-phase gravity update if foot_stance_update).
+void refuse_session(SimSession& s, const std::string& filter, bool use_magnetometer = true,
+                    bool foot_stance_update = false);
 
 struct ChannelError {
   std::string channel;

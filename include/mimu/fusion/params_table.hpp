@@ -72,7 +72,7 @@ template <>
 struct ParamsTable<RobustParams> {
   using P = RobustParams;
   static constexpr std::string_view name = "robust";
-  static constexpr std::array<ParamField<P>, 33> fields{{
+  static constexpr std::array<ParamField<P>, 38> fields{{
       {"use_magnetometer", &P::use_magnetometer, FieldBound::kAny, "",
        "false: 6D, heading from the gyro alone"},
       {"tau_acc", &P::tau_acc, FieldBound::kNonNegative, "s",
@@ -140,6 +140,17 @@ struct ParamsTable<RobustParams> {
        "dip deviation that doubles tau_mag (0: off)"},
       {"start_from_first_sample", &P::start_from_first_sample, FieldBound::kAny, "",
        "start from the first sample's orientation (false: identity, as the paper)"},
+      {"stance_update", &P::stance_update, FieldBound::kAny, "",
+       "stance-phase gravity update for a foot sensor: the low-passed specific force is pulled "
+       "to the measured one while the foot stands (Foxlin 2005; Skog et al. 2010)"},
+      {"stance_gyr_threshold_dps", &P::stance_gyr_threshold_dps, FieldBound::kPositive, "deg/s",
+       "stance: |w - bias| below this"},
+      {"stance_acc_threshold", &P::stance_acc_threshold, FieldBound::kPositive, "m/s^2",
+       "stance: | |a| - g | below this"},
+      {"stance_min_duration_s", &P::stance_min_duration_s, FieldBound::kNonNegative, "s",
+       "stance: both conditions this long before the pull starts"},
+      {"stance_tau", &P::stance_tau, FieldBound::kNonNegative, "s",
+       "time constant of the stance pull toward the measured specific force"},
   }};
   static_assert(detail::table_is_complete(fields), "a RobustParams field has no row here");
 };

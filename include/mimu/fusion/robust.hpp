@@ -56,6 +56,10 @@
 //   - The heading correction and its disturbance bookkeeping run once per
 //     0.02 s of time on the mean of the field samples expressed in I (which
 //     does not turn with the sensor), per sample near a disturbance.
+//   - An optional stance-phase gravity update for a sensor on a foot
+//     (stance_update; the references are at RobustParams): while the foot
+//     stands still, the low-passed specific force is pulled to the measured
+//     one, which is then gravity alone.
 //   - A start that waits (up to 0.5 s) for an accelerometer sample near 1 g,
 //     and seed() from another run's learned state for offline backward
 //     passes.
@@ -147,6 +151,47 @@ struct RobustParams {
   double mag_confidence_norm = 0.03;    // relative |m| deviation that doubles tau_mag (0: off)
   double mag_confidence_dip_deg = 0.0;  // deg: dip deviation that doubles tau_mag (0: off)
   bool start_from_first_sample = true;  // false: identity start, as the paper
+
+  // Stance-phase gravity update, for a sensor on a foot (off by default).
+  // A foot stands still on the ground for part of every stance; its sensor
+  // then has no velocity and no acceleration, so its specific force is
+  // gravity alone, without the body or centripetal acceleration that the
+  // tau_acc low-pass passes in part (a sustained turn's centripetal
+  // acceleration turns with the heading, slowly enough to pass). In such a
+  // window the low-passed specific force is pulled toward the measured one
+  // with a short time constant, so the inclination rests on the stances.
+  // The detector is the zero-velocity detector of pedestrian dead reckoning
+  // (a short window of low rate and specific force near g): E. Foxlin,
+  // "Pedestrian tracking with shoe-mounted inertial sensors", IEEE Computer
+  // Graphics and Applications 25(6) (2005) 38-46, doi:10.1109/MCG.2005.140;
+  // I. Skog, P. Handel, J.-O. Nilsson and J. Rantakokko, "Zero-velocity
+  // detection: an algorithm evaluation", IEEE Transactions on Biomedical
+  // Engineering 57(11) (2010) 2657-2666, doi:10.1109/TBME.2010.2060723.
+  bool stance_update = false;
+  // deg/s: |w - bias| below this. A foot rolling over its heel or toes turns
+  // at hundreds of deg/s, and its sensor, off the contact point by a lever
+  // r ~ 0.1 m, then accelerates at about (dw/dt) r; at 30 deg/s the
+  // centripetal part w^2 r is below 0.03 m/s^2 (0.15 deg of tilt).
+  double stance_gyr_threshold_dps = 30.0;
+  // m/s^2: | |a| - g | below this, about seven times a MEMS
+  // accelerometer's noise per sample at 1 kHz (ICM-20602: 0.03 m/s^2), so a
+  // still foot passes. It rejects the impacts and the vertical
+  // accelerations of lift-off and landing, and the foot rolling onto its
+  // toes while its rate is still low; a horizontal acceleration h changes
+  // |a| only by h^2 / 2g, which the rate threshold and the minimum duration
+  // catch instead (a foot that keeps still is not accelerating). 0.5 m/s^2
+  // let the walking foot's first moments of heel rise in.
+  double stance_acc_threshold = 0.2;
+  // s: both conditions this long before the pull starts: longer than an
+  // impact's ringing and a swing's turning point, shorter than a running
+  // foot's flat phase (about 0.07 s at 3.2 m/s).
+  double stance_min_duration_s = 0.02;
+  // s: time constant of the pull toward the measured specific force. A
+  // running foot's flat phase holds 3.5 of them, so each stance takes out
+  // most of what the low-pass gathered since the last (a walking foot's
+  // stands far longer); the sensor noise averaged over 0.02 s is far below
+  // the tilt it removes.
+  double stance_tau = 0.02;
 };
 
 namespace detail {
@@ -183,6 +228,7 @@ struct RobustState {
   T mag_disturbed_duration = 0;          // s
   T mag_undisturbed_duration = 0;        // s
   std::uint32_t mag_reject_reasons = 0;  // kFlagMagDisturbed* bits of the last mag sample
+  T stance_duration = 0;                 // s: time within the stance thresholds
 
   // The rest of the running state.
   typename InputGate<T>::State gate;
@@ -369,6 +415,7 @@ class RobustFilter final : public OrientationFilter<T> {
         a_heading_(p.tau_mag),
         a_heading_fast_(std::min(p.mag_fast_tau, p.tau_mag)),
         a_candidate_(p.mag_new_field_tau),
+        a_stance_(p.stance_tau),
         acc_bw_(p.tau_acc),
         r_bw_(p.tau_acc) {
     reset();
@@ -407,6 +454,7 @@ class RobustFilter final : public OrientationFilter<T> {
     v.scalar("mag_disturbed_duration_s", s_.mag_disturbed_duration);
     v.scalar("mag_undisturbed_duration_s", s_.mag_undisturbed_duration);
     v.scalar("mag_reject_reasons", T(s_.mag_reject_reasons));
+    if (p_.stance_update) v.scalar("stance_duration_s", s_.stance_duration);
   }
 
   /// The gyro bias with its covariance and the magnetic reference.
@@ -472,7 +520,7 @@ class RobustFilter final : public OrientationFilter<T> {
     Vec3 correction = Vec3::Zero();  // earth-frame correction this step, rad
     if (g.use_acc) {
       detect_rest(in, dt);
-      correction += correct_inclination(in.acc, dt);
+      correction += correct_inclination(in, dt);
     }
     s_.q_ig = horizontal_times(s_.q_inc, s_.q_gyro);  // sensor -> I
     bool heading_corrected = false;
@@ -645,7 +693,8 @@ class RobustFilter final : public OrientationFilter<T> {
   /// Turns q_inclination about a horizontal axis so that the low-passed
   /// specific force in the gyro frame points up. Returns the correction as an
   /// earth-frame rotation vector.
-  Vec3 correct_inclination(const Vec3& acc, T dt) {
+  Vec3 correct_inclination(const ImuSample<T>& in, T dt) {
+    const Vec3& acc = in.acc;
     s_.inclination_correction = 0;
     if (c_.acc_reject > T(0) && std::abs(acc.norm() - T(math::kStandardGravity)) > c_.acc_reject)
       return Vec3::Zero();
@@ -658,6 +707,7 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.acc_lp1 += a * (a_g - s_.acc_lp1);
       s_.acc_lp2 += a * (s_.acc_lp1 - s_.acc_lp2);
     }
+    if (p_.stance_update) pull_to_stance(in, a_g, dt);
     const Vec3& v = s_.acc_lp2;  // in G
     const T n = v.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
@@ -687,6 +737,32 @@ class RobustFilter final : public OrientationFilter<T> {
     s_.inclination_correction = std::sqrt(rx * rx + ry * ry + rz * rz);
     // Express in ENU (the heading factor turns I about the vertical).
     return Vec3(s_.head_cos * rx - s_.head_sin * ry, s_.head_sin * rx + s_.head_cos * ry, T(0));
+  }
+
+  /// Stance-phase gravity update (RobustParams::stance_update): while the
+  /// rate and the specific-force norm have been within the stance
+  /// thresholds for stance_min_duration_s, the low-passed specific force
+  /// moves toward this sample's specific force a_g in G with stance_tau.
+  void pull_to_stance(const ImuSample<T>& in, const Vec3& a_g, T dt) {
+    const T a2 = in.acc.squaredNorm();
+    const bool still = (in.gyr - s_.bias).squaredNorm() < c_.stance_gyr_sq &&
+                       a2 > c_.stance_acc_lo_sq && a2 < c_.stance_acc_hi_sq;
+    s_.stance_duration = still ? s_.stance_duration + dt : T(0);
+    if (!(s_.stance_duration >= c_.stance_min)) return;
+    // y moves, its rate does not: the Butterworth's rate state carries the
+    // low-pass's periodic response to the stride's large accelerations, which
+    // a foot still for milliseconds has not cancelled (zeroing it, as a
+    // sensor at rest for long would have it, left a simulated straight run's
+    // foot at 2.3 deg of inclination error instead of 1.3 without the
+    // update). The two-stage variant keeps lp1 - lp2 likewise.
+    const T k = a_stance_(dt);
+    const Vec3 step = k * (a_g - s_.acc_lp2);
+    s_.acc_lp2 += step;
+    if (p_.acc_butterworth) {
+      s_.acc_bw.y = s_.acc_lp2;
+    } else {
+      s_.acc_lp1 += step;
+    }
   }
 
   /// Norm and dip of a field m_i in I (the earth frame up to heading).
@@ -993,6 +1069,7 @@ class RobustFilter final : public OrientationFilter<T> {
     T learn_s, norm_th, dip_cos_th, innov_th, max_rejection, min_undisturbed, fast_duration;
     T tau_mag, conf_norm, conf_dip;
     T rate_ref_sq = 0;
+    T stance_gyr_sq = 0, stance_acc_lo_sq = 0, stance_acc_hi_sq = 0, stance_min = 0;
   };
   static Constants constants(const RobustParams& p) {
     const auto sq = [](T x) { return x * x; };
@@ -1015,7 +1092,11 @@ class RobustFilter final : public OrientationFilter<T> {
             T(p.tau_mag),
             T(p.mag_confidence_norm),
             deg(p.mag_confidence_dip_deg),
-            sq(deg(p.bias_motion_rate_dps))};
+            sq(deg(p.bias_motion_rate_dps)),
+            sq(deg(p.stance_gyr_threshold_dps)),
+            sq(T(std::max(0.0, math::kStandardGravity - p.stance_acc_threshold))),
+            sq(T(math::kStandardGravity + p.stance_acc_threshold)),
+            T(p.stance_min_duration_s)};
   }
 
   RobustParams p_;
@@ -1027,7 +1108,7 @@ class RobustFilter final : public OrientationFilter<T> {
   static constexpr double kSmallAngle = 0.05;   // rad: below it, series instead of sin/cos
   static constexpr std::uint32_t kHeadingResync = 1024;
   detail::LowPassCoefficient<T> a_acc_, a_rest_, a_bias_, a_ref_, a_learn_, a_heading_,
-      a_heading_fast_, a_candidate_;
+      a_heading_fast_, a_candidate_, a_stance_;
   detail::ButterworthLowPass<T> acc_bw_;
   detail::ButterworthLowPass<T> r_bw_;  // acc_bw_'s filter at the bias step's rate
 };
