@@ -707,7 +707,8 @@ class RobustFilter final : public OrientationFilter<T> {
       s_.acc_lp1 += a * (a_g - s_.acc_lp1);
       s_.acc_lp2 += a * (s_.acc_lp1 - s_.acc_lp2);
     }
-    if (p_.stance_update) pull_to_stance(in, a_g, dt);
+    if (p_.stance_update) [[unlikely]]
+      pull_to_stance(in, a_g, dt);
     const Vec3& v = s_.acc_lp2;  // in G
     const T n = v.norm();
     if (!(n > T(1e-6))) return Vec3::Zero();
@@ -743,7 +744,8 @@ class RobustFilter final : public OrientationFilter<T> {
   /// rate and the specific-force norm have been within the stance
   /// thresholds for stance_min_duration_s, the low-passed specific force
   /// moves toward this sample's specific force a_g in G with stance_tau.
-  void pull_to_stance(const ImuSample<T>& in, const Vec3& a_g, T dt) {
+  /// Kept out of line: off, it costs the node's update one branch.
+  [[gnu::noinline]] void pull_to_stance(const ImuSample<T>& in, const Vec3& a_g, T dt) {
     const T a2 = in.acc.squaredNorm();
     const bool still = (in.gyr - s_.bias).squaredNorm() < c_.stance_gyr_sq &&
                        a2 > c_.stance_acc_lo_sq && a2 < c_.stance_acc_hi_sq;
