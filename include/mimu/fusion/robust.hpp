@@ -176,11 +176,11 @@ struct RobustParams {
   // m/s^2: | |a| - g | below this, about seven times a MEMS
   // accelerometer's noise per sample at 1 kHz (ICM-20602: 0.03 m/s^2), so a
   // still foot passes. It rejects the impacts and the vertical
-  // accelerations of lift-off and landing, and the foot rolling onto its
-  // toes while its rate is still low; a horizontal acceleration h changes
+  // accelerations of lift-off and landing; a horizontal acceleration h changes
   // |a| only by h^2 / 2g, which the rate threshold and the minimum duration
-  // catch instead (a foot that keeps still is not accelerating). 0.5 m/s^2
-  // let the walking foot's first moments of heel rise in.
+  // catch instead (a foot that keeps still is not accelerating). At
+  // 0.5 m/s^2 the simulated walking foot came out worse than without the
+  // update (docs/experiments.md).
   double stance_acc_threshold = 0.2;
   // s: both conditions this long before the pull starts: longer than an
   // impact's ringing and a swing's turning point, shorter than a running
