@@ -45,7 +45,7 @@ struct SessionArgs {
   std::string input, output, model = default_model(), calibration, filter = "robust";
   std::string static_window = "0.5:2.8", functional_window, map, heading_reset;
   std::string joint_heading = "auto";
-  bool store = false, no_mag = false;
+  bool store = false, no_mag = false, foot_stance = false;
   int decimate = 1;
   double axis_cutoff_hz = body::CalibrationOptions{}.lowpass_hz;
   double free_joint_tau_s = body::JointHeadingOptions{}.free_joint_time_constant_s;
@@ -76,7 +76,7 @@ Session load_session(const SessionArgs& a) {
              ro.use_magnetometer ? "gyroscope, accelerometer and magnetometer"
              : a.no_mag          ? "--no-mag: gyroscope and accelerometer only"
                         : "the recording has no magnetometer: gyroscope and accelerometer only");
-  s.nodes = body::fuse_session(s.input, s.model, ro);
+  s.nodes = body::fuse_session(s.input, s.model, ro, a.foot_stance);
   return s;
 }
 
@@ -200,6 +200,7 @@ struct EvalArgs {
   double rate_hz = 1000, walk_s = 20, mount_offset_deg = 20, wobble = 0, path_radius_m = 0;
   double axial_lowpass_hz = body::kDefaultAxialLowpassHz;
   bool functional_only = false, no_functional_phase = false, no_mag = false, mount_random = false;
+  bool foot_stance = false;
 };
 
 void plot_session(const std::string& path, const body::SimSession& s,
@@ -284,10 +285,11 @@ void run_eval(const EvalArgs& a) {
   o.functional_phase = !a.no_functional_phase;
   o.soft_tissue_scale = a.wobble;
   o.use_magnetometer = !a.no_mag;
+  o.foot_stance_update = a.foot_stance;
   o.filter = a.filters.front();
   body::SimSession s = body::simulate_session(model, o);
   for (const auto& f : a.filters) {
-    if (f != a.filters.front()) body::refuse_session(s, f, !a.no_mag);
+    if (f != a.filters.front()) body::refuse_session(s, f, !a.no_mag, a.foot_stance);
     std::vector<body::SessionEvaluation> evs;
     for (bool functional : {false, true}) {
       if (a.functional_only && !functional) continue;
@@ -337,6 +339,10 @@ void add_session_options(CLI::App* c, SessionArgs& a) {
   c->add_option("--filter", a.filter, "Orientation filter fusing each node")->capture_default_str();
   c->add_flag("--no-mag", a.no_mag,
               "Fuse without the magnetometer (6D); a recording without one is 6D anyway");
+  c->add_flag("--foot-stance", a.foot_stance,
+              "Fuse the feet with the robust filter's stance-phase gravity update (the still foot "
+              "levels itself; the foot's orientation in running, not the ankle angles: "
+              "docs/experiments.md)");
 }
 
 void add_output_options(CLI::App* c, SessionArgs& a) {
@@ -448,6 +454,10 @@ void add_body_command(CLI::App& app) {
       ->capture_default_str();
   ev->add_flag("--no-mag", ea->no_mag,
                "6D: fuse without the magnetometer, headings corrected from the joint axes");
+  ev->add_flag("--foot-stance", ea->foot_stance,
+               "Fuse the feet with the robust filter's stance-phase gravity update (the still foot "
+               "levels itself; the foot's orientation in running, not the ankle angles: "
+               "docs/experiments.md)");
   ev->add_flag("--functional", ea->functional_only,
                "Only the static + functional calibration (default: both)");
   ev->add_flag("--no-functional-phase", ea->no_functional_phase,
