@@ -18,7 +18,7 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 
-// The lower-body suit walking, sampled at 200 Hz from a 4 kHz simulation,
+// The lower-body suit walking, sampled at 200 Hz from a 2 kHz simulation,
 // with the given seed and gait duration; tweak sets the rest.
 template <typename Tweak>
 mimu::body::SimSession walking_session(int seed, double walk_s, Tweak tweak) {
@@ -26,7 +26,7 @@ mimu::body::SimSession walking_session(int seed, double walk_s, Tweak tweak) {
   o.scenario = "walking";
   o.seed = seed;
   o.rate_hz = 200;
-  o.internal_rate_hz = 4000;
+  o.internal_rate_hz = 2000;
   o.walk_s = walk_s;
   tweak(o);
   return mimu::body::simulate_session(
