@@ -120,6 +120,11 @@ GaitModel::GaitModel(const GaitParams& p, std::uint64_t seed)
   if (!(p_.duty_factor > 0)) p_.duty_factor = walk ? 0.6 : 0.33;
   if (!(p_.touchdown_speed_m_s > 0)) p_.touchdown_speed_m_s = walk ? 0.25 : 0.6;
   gait_start_s_ = p_.initial_rest_s + (p_.functional_calibration ? fs_.total_s() : 0.0);
+  if (!(p_.stop_ramp_s > 0)) p_.stop_ramp_s = 1e-3;
+  if (std::isfinite(p_.stop_s)) {
+    stop_s_ = std::max(p_.stop_s, gait_start_s_ + p_.ramp_s);
+    if (!std::isnan(p_.restart_s)) restart_s_ = std::max(p_.restart_s, stop_s_ + p_.stop_ramp_s);
+  }
   Rng rng(seed, 201);
   psi0_ = rng.uniform(-std::numbers::pi, std::numbers::pi);
   sigma_ = rng.uniform() < 0.5 ? -1.0 : 1.0;
@@ -341,13 +346,41 @@ void GaitModel::stance_leg(const Phase& ph, int side, double& hip, double& knee)
   knee = k / math::kRadPerDeg;
 }
 
+double GaitModel::gait_integral(double t) const {
+  double i = p_.ramp_s * min_jerk_integral((t - gait_start_s_) / p_.ramp_s);
+  if (std::isfinite(stop_s_)) {
+    i -= p_.stop_ramp_s * min_jerk_integral((t - stop_s_) / p_.stop_ramp_s);
+    if (std::isfinite(restart_s_)) i += p_.ramp_s * min_jerk_integral((t - restart_s_) / p_.ramp_s);
+  }
+  return i;
+}
+
+double GaitModel::time_shift_s() const {
+  // Full gait from restart_s + ramp_s in both: the time the uninterrupted
+  // gait walked as far is earlier by the rest and half of each ramp.
+  if (!std::isfinite(restart_s_)) return 0.0;
+  return restart_s_ - stop_s_ + 0.5 * (p_.ramp_s - p_.stop_ramp_s);
+}
+
 GaitModel::Phase GaitModel::base_phase(double t) const {
   Phase ph{};
   const double u = (t - gait_start_s_) / p_.ramp_s;
   const Profile pr = min_jerk(u);
   ph.e = pr.s;
   ph.de = pr.ds / p_.ramp_s;
-  const double integral = p_.ramp_s * min_jerk_integral(u);  // seconds of full gait
+  if (std::isfinite(stop_s_)) {
+    // The envelope is the start's ramp, less the stop's, plus the walk
+    // on's: 1 - 1 = 0 exactly once stopped.
+    const Profile d = min_jerk((t - stop_s_) / p_.stop_ramp_s);
+    ph.e -= d.s;
+    ph.de -= d.ds / p_.stop_ramp_s;
+    if (std::isfinite(restart_s_)) {
+      const Profile r = min_jerk((t - restart_s_) / p_.ramp_s);
+      ph.e += r.s;
+      ph.de += r.ds / p_.ramp_s;
+    }
+  }
+  const double integral = gait_integral(t);  // seconds of full gait
   ph.phi = p_.stride_hz * integral;
   ph.dphi = p_.stride_hz * ph.e;
   ph.s = p_.speed_m_s * integral;
@@ -360,6 +393,22 @@ GaitModel::Phase GaitModel::base_phase(double t) const {
 double GaitModel::time_at_phase(double phi) const {
   if (phi <= 0) return gait_start_s_;
   const double per_ramp = p_.stride_hz * p_.ramp_s;  // phase per unit of min_jerk_integral
+  if (std::isfinite(stop_s_) && phi / p_.stride_hz > gait_integral(stop_s_)) {
+    // Reached in the stop or after it: the envelope's integral is
+    // non-decreasing, so bisect over the stop, the rest and the walk on's
+    // ramp, or add the time at full gait after it.
+    const double target = phi / p_.stride_hz;
+    const double end =
+        std::isfinite(restart_s_) ? restart_s_ + p_.ramp_s : stop_s_ + p_.stop_ramp_s;
+    if (std::isfinite(restart_s_) && target >= gait_integral(end))
+      return end + (target - gait_integral(end));
+    double lo = stop_s_, hi = end;
+    for (int i = 0; i < 60; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (gait_integral(mid) < target ? lo : hi) = mid;
+    }
+    return 0.5 * (lo + hi);
+  }
   if (phi >= 0.5 * per_ramp) return gait_start_s_ + 0.5 * p_.ramp_s + phi / p_.stride_hz;
   // Inside the ramp: min_jerk_integral is increasing, so bisect.
   double lo = 0, hi = 1;

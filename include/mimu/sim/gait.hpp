@@ -31,6 +31,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -82,6 +83,19 @@ struct GaitParams {
   /// instead of its nominal axes; recorded as truth_mount. Replaces the
   /// nominal mount and mount_offset_deg.
   bool mount_random = false;
+  /// A stop and a walk on, as a subject told to stand still and then to
+  /// walk again does: from stop_s the gait slows into the rest pose (the
+  /// N-pose where the walk has brought it) over stop_ramp_s, and from
+  /// restart_s it ramps up again over ramp_s, both with the minimum-jerk
+  /// profile of the start, so that rates and accelerations stay continuous.
+  /// The stop starts at full gait (no earlier than gait_start_s() + ramp_s)
+  /// and the walk on once the stop has ended. Since the gait phase and the
+  /// distance walked both follow the amplitude envelope's integral, once it
+  /// is back at full gait the motion is the uninterrupted gait's, shifted in
+  /// time (time_shift_s()). Infinite (the default): no stop, no walk on.
+  double stop_s = std::numeric_limits<double>::infinity();
+  double stop_ramp_s = 0.8;
+  double restart_s = std::numeric_limits<double>::infinity();
 };
 
 /// Timing of the functional-calibration phase, seconds from its start.
@@ -119,6 +133,13 @@ class GaitModel {
   /// starts at params().initial_rest_s and the gait ramp starts after it.
   double functional_phase_s() const { return gait_start_s_ - p_.initial_rest_s; }
   double gait_start_s() const { return gait_start_s_; }
+  /// The stop and walk-on times in effect (params().stop_s and restart_s
+  /// moved to the earliest allowed; infinite without a stop).
+  double stop_s() const { return stop_s_; }
+  double restart_s() const { return restart_s_; }
+  /// After the walk on, at full gait: the motion at t is the uninterrupted
+  /// gait's at t - time_shift_s() (0 without a walk on).
+  double time_shift_s() const;
   /// Hip, knee and ankle angles of leg `side` (0 right, 1 left) at t.
   LegAngles leg_angles(int side, double t) const;
   /// Whether foot `side` (0 right, 1 left) is on the ground at t (always,
@@ -198,6 +219,10 @@ class GaitModel {
   // Tells this model's cached stance anchors from another's (gait.cpp).
   std::uint64_t id_ = 0;
   double gait_start_s_ = 0;
+  double stop_s_ = std::numeric_limits<double>::infinity();
+  double restart_s_ = std::numeric_limits<double>::infinity();
+  // Seconds of full gait walked by t (the amplitude envelope's integral).
+  double gait_integral(double t) const;
   double psi0_ = 0, sigma_ = 1;
   Vec3 centre_ = Vec3::Zero();
 };

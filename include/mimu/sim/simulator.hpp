@@ -3,6 +3,7 @@
 // the environment's field, and keeps the ground truth beside the readings.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -63,6 +64,65 @@ struct NodeOutput {
 };
 
 using Progress = std::function<void(double fraction)>;
+
+/// One node simulated sample by sample from start_s on: simulate_node's
+/// loop for a live source whose motion is decided while it plays (the hub's
+/// simulated subject, told to stand and to walk on). The node reads through
+/// the sensor errors (S, b) simulate_node draws for it; its noise starts
+/// afresh at start_s, and the motion is at rest before start_s. `sc` must
+/// outlive the stream.
+class NodeStream {
+ public:
+  struct Sample {
+    double t = 0;           // s, motion time
+    Vec3 gyr, acc, mag;     // raw; mag NaN between magnetometer samples
+    Quat quat;              // true orientation [w, x, y, z], sensor to ENU
+    bool movement = false;  // t >= the scenario's movement_from_s
+    Vec3 truth_gyr, truth_acc, truth_mag, truth_pos, truth_gyr_bias;
+    double integration_error_rad = 0;  // integrated against analytic orientation
+  };
+  NodeStream(const Scenario& sc, std::size_t index, const SimOptions& opt, double start_s = 0.0);
+  /// The next sample; the first is at start_s, then one per 1 / rate_hz.
+  const Sample& next();
+  const sensor::NodeCalibration& calibration() const { return cal_; }
+
+ private:
+  struct SensorState {
+    Quat q;
+    Vec3 w;
+  };
+  SensorState state_at(std::int64_t j) const;
+  Vec3 position(double t);
+  Vec3 acceleration(double t);
+
+  const Scenario& sc_;
+  const NodeMount& node_;
+  double rate_hz_, mag_rate_hz_, start_s_, dt_, h_;
+  int substeps_ = 1;
+  TriadErrors eg_, ea_, em_;
+  TriadNoise ng_, na_, nm_;
+  sensor::NodeCalibration cal_;
+  // Rotation states on the internal grid t_j = start_s + j h around the
+  // current substep j: win = {s(j-1), s(j), s(j+1), s(j+2)}, whose rates
+  // the integrator takes; at a sample, s(j) is the sample's own state.
+  std::array<SensorState, 4> win_;
+  std::int64_t grid_ = 0;
+  Quat q_;
+  std::size_t k_ = 0;
+  std::int64_t mag_count_ = -1;
+  // The sensor's recent positions by time (to the nanosecond): at 1 kHz
+  // the acceleration's difference asks at every sample for four positions
+  // its neighbours asked for already, and a position (the whole chain's
+  // pose) is the simulator's costliest evaluation.
+  struct Memo {
+    bool used = false;
+    std::int64_t t_ns = 0;
+    Vec3 p = Vec3::Zero();
+  };
+  std::array<Memo, 8> memo_{};
+  std::size_t memo_next_ = 0;
+  Sample s_;
+};
 
 /// Simulates node `index` of the scenario. Deterministic in (scenario,
 /// options, index): each node and sensor draws from its own seeded stream.

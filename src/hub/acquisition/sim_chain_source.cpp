@@ -2,13 +2,13 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 
 #include "mimu/hub/acquisition/pipeline.hpp"
-#include "mimu/sim/scenario.hpp"
-#include "mimu/sim/simulator.hpp"
+#include "mimu/math/quaternion.hpp"
 
 namespace mimu::hub {
 
@@ -32,8 +32,11 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
   // the analytic one over 20 s, far below the sensors' noise, at under a
   // third of the start-up time.
   c.internal_rate_hz = 2 * kBaseRateHz;
-  const sim::Scenario sc = sim::build_scenario(c);
-  const sim::SimOptions so = sim::sim_options(c);
+  config_ = c;
+  scenario_ = sim::build_scenario(c);
+  sim_options_ = sim::sim_options(c);
+  const sim::Scenario& sc = scenario_;
+  const sim::SimOptions& so = sim_options_;
   for (std::size_t i = 0; i < sc.nodes.size(); ++i) {
     sim::NodeOutput out = sim::simulate_node(sc, i, so);
     Segment s;
@@ -66,7 +69,7 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
     st.clock_offset_ns = static_cast<std::int64_t>(1e9 * (1.0 + 0.37 * i));
     st.clock_drift = 1e-6 * (((i * 37) % 101) - 50);
     st.device_time_ns = st.clock_offset_ns;
-    state_.push_back(st);
+    state_.push_back(std::move(st));
   }
   loop_from_ = static_cast<std::size_t>(loop_from_s * kBaseRateHz);
   rest_to_ = static_cast<std::size_t>(std::min(c.gait.initial_rest_s, loop_from_s) * kBaseRateHz);
@@ -124,13 +127,103 @@ SimChainSource::Segment SimChainSource::simulate_sweep(std::uint64_t seed) {
   return sweep;
 }
 
+std::shared_ptr<const sim::Scenario> SimChainSource::transition_scenario(double stop_s,
+                                                                         double restart_s) const {
+  sim::GaitParams g = config_.gait;
+  g.stop_s = stop_s;
+  g.restart_s = restart_s;
+  auto model = std::make_shared<const sim::GaitModel>(g, config_.seed);
+  auto sc = std::make_shared<sim::Scenario>(scenario_);
+  for (std::size_t i = 0; i < sc->nodes.size(); ++i)
+    sc->nodes[i].body = std::make_shared<sim::SegmentMotion>(model, static_cast<int>(i));
+  return sc;
+}
+
 void SimChainSource::cue_subject(const std::string& cue) {
   if (cue != "stand" && cue != "move") return;
   std::lock_guard lock(fault_mutex_);
-  standing_ = cue == "stand" && rest_to_ > 1;
-  // Standing starts at the rest's beginning; walking on starts where the
-  // rest ends, so that the motion ramps up from the pose as on a session.
-  for (NodeState& st : state_) st.position = cue == "stand" ? 0.0 : static_cast<double>(rest_to_);
+  const double gait_full_s = static_cast<double>(loop_from_) / kBaseRateHz;
+  // One scenario per chain (its nodes share the loop position).
+  struct Made {
+    double stop_s, restart_s;
+    std::shared_ptr<const sim::Scenario> scenario;
+  };
+  std::vector<Made> made;
+  auto scenario_for = [&](double stop_s, double restart_s) {
+    for (const Made& m : made)
+      if (m.stop_s == stop_s && m.restart_s == restart_s) return m.scenario;
+    made.push_back({stop_s, restart_s, transition_scenario(stop_s, restart_s)});
+    return made.back().scenario;
+  };
+  if (cue == "stand") {
+    for (NodeState& st : state_) {
+      if (st.stream) continue;  // stopping or standing already (or walking on: it goes on)
+      if (st.position < static_cast<double>(rest_to_)) {
+        // Still in the opening rest: it stays there, the rest plays in a loop.
+        standing_ = rest_to_ > 1;
+        continue;
+      }
+      // The stop starts at the next sample, or at full pace if the subject
+      // is still speeding up; until then the loop plays on.
+      const double stop_s = std::max(st.position / kBaseRateHz, gait_full_s);
+      st.transition = scenario_for(stop_s, std::numeric_limits<double>::infinity());
+      st.stream =
+          std::make_unique<sim::NodeStream>(*st.transition, st.segment, sim_options_, stop_s);
+      st.stream_from = stop_s * kBaseRateHz;
+      st.next_t = stop_s;
+      st.restarting = false;
+    }
+    return;
+  }
+  standing_ = false;
+  for (NodeState& st : state_) {
+    if (!st.stream) {
+      // In the opening rest: walking on starts where the rest ends, so that
+      // the motion ramps up from the pose as on a session.
+      if (st.position < static_cast<double>(rest_to_)) st.position = static_cast<double>(rest_to_);
+      continue;
+    }
+    if (st.restarting) continue;
+    // The walk on's scenario is the stop's until restart_s: a new stream
+    // from the next sample carries on the same motion.
+    const sim::GaitParams& g = config_.gait;
+    const double stop_s = st.stream_from / kBaseRateHz;
+    const double restart_s = std::max(st.next_t, stop_s + g.stop_ramp_s);
+    st.transition = scenario_for(stop_s, restart_s);
+    st.stream = std::make_unique<sim::NodeStream>(*st.transition, st.segment, sim_options_,
+                                                  std::max(st.next_t, stop_s));
+    st.next_t = std::max(st.next_t, stop_s);
+    st.restarting = true;
+    sim::GaitParams p = g;
+    p.stop_s = stop_s;
+    p.restart_s = restart_s;
+    const sim::GaitModel timing(p, config_.seed);
+    // Back to the loop a little after full pace, once the minimum-jerk
+    // ramp has flattened out over the acceleration's 5-point difference.
+    st.back_at_s = timing.restart_s() + timing.params().ramp_s + 0.05;
+    st.shift_s = timing.time_shift_s();
+  }
+}
+
+void SimChainSource::play_stream(NodeState& st, std::size_t steps, RawNodeSample& r) {
+  const sim::NodeStream::Sample* s = nullptr;
+  for (std::size_t j = 0; j < steps; ++j) s = &st.stream->next();
+  st.next_t = s->t + static_cast<double>(steps) / kBaseRateHz;
+  r.gyr = s->gyr;
+  r.acc = s->acc;
+  r.has_mag = !std::isnan(s->mag.x());
+  r.mag = r.has_mag ? s->mag : Eigen::Vector3d::Zero();
+  st.last_quat = s->quat;
+  if (st.restarting && st.next_t >= st.back_at_s) {
+    // At full pace the walk is the loop's, shifted in time.
+    double p = std::round((st.next_t - st.shift_s) * kBaseRateHz);
+    const auto lo = static_cast<double>(loop_from_), n = static_cast<double>(loop_samples_);
+    if (p >= n) p = lo + std::fmod(p - n, n - lo);
+    st.position = p;
+    st.stream.reset();
+    st.transition.reset();
+    st.restarting = false;
+  }
 }
 
 bool SimChainSource::supports_rate(double hz) const {
@@ -153,8 +246,14 @@ std::vector<sensor::NodeCalibration> SimChainSource::calibrations() const {
 }
 
 math::Quat<double> SimChainSource::truth(std::size_t node) const {
+  return state_.at(node).last_quat;
+}
+
+math::Quat<double> SimChainSource::truth_segment(std::size_t node) const {
+  // q_sensor = q_segment (x) mount (sim/motion.hpp).
   const NodeState& st = state_.at(node);
-  return segments_[st.segment].quat[st.last_index];
+  return math::quat_multiply<double>(
+      st.last_quat, math::quat_conjugate<double>(scenario_.nodes[st.segment].mount));
 }
 
 void SimChainSource::inject_fault(std::size_t node, NodeStatus status, std::uint64_t ticks) {
@@ -174,27 +273,32 @@ bool SimChainSource::read_tick(std::uint64_t, std::vector<RawNodeSample>& out) {
   for (std::size_t i = 0; i < state_.size(); ++i) {
     NodeState& st = state_[i];
     const Segment& seg = segments_[st.segment];
-    const auto k = static_cast<std::size_t>(st.position);
-    st.last_index = k;
-    st.position += step;
-    if (standing_ && st.position >= static_cast<double>(rest_to_))
-      st.position = std::fmod(st.position, static_cast<double>(rest_to_));
-    else if (st.position >= static_cast<double>(loop_samples_))
-      st.position = static_cast<double>(loop_from_) +
-                    std::fmod(st.position - static_cast<double>(loop_samples_),
-                              static_cast<double>(loop_samples_ - loop_from_));
+    RawNodeSample& r = out[i];
+    const bool streaming = st.stream && st.position >= st.stream_from;
+    if (streaming) {
+      play_stream(st, static_cast<std::size_t>(std::llround(step)), r);
+    } else {
+      const auto k = static_cast<std::size_t>(st.position);
+      st.last_quat = seg.quat[k];
+      r.gyr = seg.gyr[k];
+      r.acc = seg.acc[k];
+      r.has_mag = !std::isnan(seg.mag[k].x());
+      r.mag = r.has_mag ? seg.mag[k] : Eigen::Vector3d::Zero();
+      st.position += step;
+      if (standing_ && st.position >= static_cast<double>(rest_to_))
+        st.position = std::fmod(st.position, static_cast<double>(rest_to_));
+      else if (st.position >= static_cast<double>(loop_samples_))
+        st.position = static_cast<double>(loop_from_) +
+                      std::fmod(st.position - static_cast<double>(loop_samples_),
+                                static_cast<double>(loop_samples_ - loop_from_));
+    }
     ++st.counter;  // the node samples whether or not its sample arrives
     st.device_time_ns += static_cast<std::int64_t>(
         std::llround(static_cast<double>(period_ns) * (1.0 + st.clock_drift)));
 
-    RawNodeSample& r = out[i];
     r.counter = st.counter;
     r.device_time_ns = st.device_time_ns;
     r.receive_time_ns = now;
-    r.gyr = seg.gyr[k];
-    r.acc = seg.acc[k];
-    r.has_mag = !std::isnan(seg.mag[k].x());
-    r.mag = r.has_mag ? seg.mag[k] : Eigen::Vector3d::Zero();
     r.status = NodeStatus::kOk;
     if (st.sweeping && !sweep_ready_.load(std::memory_order_acquire)) {
       r.status = NodeStatus::kMissing;

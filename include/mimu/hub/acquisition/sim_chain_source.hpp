@@ -5,11 +5,15 @@
 // plays segment i % 7, chains beyond the first start later in the loop, so
 // that any node count runs. Each node has its own clock (offset and drift),
 // sample counter and magnetometer rate, as a real node would. Faults can be
-// injected per node (drop-out, late, corrupt) to test the pipeline.
+// injected per node (drop-out, late, corrupt) to test the pipeline. Told to
+// stand (cue_subject), the simulated subject slows into its rest pose and
+// later walks on, simulated sample by sample as it plays (sim::NodeStream),
+// so that the readings follow the motion the truth describes.
 #pragma once
 
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -17,6 +21,8 @@
 
 #include "mimu/hub/acquisition/node_source.hpp"
 #include "mimu/sensor/calibration.hpp"
+#include "mimu/sim/scenario.hpp"
+#include "mimu/sim/simulator.hpp"
 
 namespace mimu::hub {
 
@@ -45,15 +51,23 @@ class SimChainSource : public NodeSource {
   std::vector<sensor::NodeCalibration> calibrations() const;
   /// Each node's true orientation at its last sample (for tests).
   math::Quat<double> truth(std::size_t node) const;
+  /// The true orientation of the segment node `node` is strapped to, at its
+  /// last sample (the simulator's segment frame: x forward, y left, z up in
+  /// the N-pose; for tests, read on the acquisition thread or after it).
+  math::Quat<double> truth_segment(std::size_t node) const;
 
   /// Fault injection: from now on node `node` reports `status` for `ticks`
   /// ticks (kMissing: silent; kLate: delivered late; kCorrupt: CRC failure).
   void inject_fault(std::size_t node, NodeStatus status, std::uint64_t ticks);
 
-  /// The simulated subject follows the page's instructions: "stand" plays
-  /// the scenario's standing rest (the N-pose) in a loop, "move" walks on
-  /// from the end of that rest, through the ramp into the gait. Anything
-  /// else is ignored.
+  /// The simulated subject follows the page's instructions. "stand": still
+  /// in the opening rest, it stays there; walking, it slows into the N-pose
+  /// where it is over sim::GaitParams::stop_ramp_s (minimum jerk; once at
+  /// full pace if it is still speeding up) and stands. "move": it walks on,
+  /// ramping up over the gait's ramp_s, and once at full pace plays the
+  /// loop again where the uninterrupted walk is at the same stride phase and
+  /// place. Every node of a chain stops and walks on together. Anything else
+  /// is ignored.
   void cue_subject(const std::string& cue);
   /// The node's owner picks it up for a hand-held magnetometer sweep
   /// (sim/mag_sweep.hpp, "sweep") or straps it back on ("stop"): while
@@ -81,8 +95,16 @@ class SimChainSource : public NodeSource {
     std::int64_t device_time_ns = 0;
     NodeStatus fault = NodeStatus::kOk;
     std::uint64_t fault_ticks = 0;
-    std::size_t last_index = 0;
+    Eigen::Vector4d last_quat = Eigen::Vector4d(1, 0, 0, 0);
     bool sweeping = false;
+    // A stop (and a walk on): the motion sample by sample from the stop's
+    // scenario, from loop position stream_from on; back to the loop once
+    // the stream's time reaches back_at_s, at the time shifted by shift_s.
+    std::shared_ptr<const sim::Scenario> transition;
+    std::unique_ptr<sim::NodeStream> stream;
+    double stream_from = 0, next_t = 0;
+    bool restarting = false;
+    double back_at_s = 0, shift_s = 0;
     std::size_t sweep_index = 0;
   };
 
@@ -98,9 +120,15 @@ class SimChainSource : public NodeSource {
   std::atomic<double> rate_;
   std::mutex fault_mutex_;
   std::size_t loop_samples_ = 0;
-  std::size_t loop_from_ = 0;  // where the loop starts again (after the standing rest)
-  std::size_t rest_to_ = 0;    // end of the standing rest, in base samples
-  bool standing_ = false;      // cue_subject("stand"); guarded by fault_mutex_
+  std::size_t loop_from_ = 0;   // where the loop starts again (after the standing rest)
+  std::size_t rest_to_ = 0;     // end of the standing rest, in base samples
+  bool standing_ = false;       // cue_subject("stand") in the opening rest; guarded by fault_mutex_
+  sim::ScenarioConfig config_;  // the loop's session
+  sim::Scenario scenario_;
+  sim::SimOptions sim_options_;
+  // The loop's scenario with a stop at stop_s (and a walk on at restart_s).
+  std::shared_ptr<const sim::Scenario> transition_scenario(double stop_s, double restart_s) const;
+  void play_stream(NodeState& st, std::size_t steps, RawNodeSample& r);
 };
 
 }  // namespace mimu::hub
