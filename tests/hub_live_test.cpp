@@ -1,22 +1,28 @@
 // The live hub's body and calibration requests against a real `mimu hub`
 // process with the simulated suit: heading reset (with and without the
-// token), the body calibration from a still N-pose then walking, and a
+// token), the body calibration from a still N-pose then walking (in-process,
+// against the simulated truth), and a
 // node's magnetometer calibration from a hand-held sweep, written and
 // applied only when the quality gate passes.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <regex>
 #include <sstream>
 #include <thread>
 
+#include "mimu/body/joint_angles.hpp"
+#include "mimu/hub/hub.hpp"
 #include "mimu/hub/server/hub_client.hpp"
 #include "mimu/math/quaternion.hpp"
 
@@ -158,10 +164,63 @@ TEST(HubLive, HeadingResetNeedsTheTokenAndTurnsEverySegmentOntoTheTarget) {
   EXPECT_FALSE(bad["ok"].get<bool>());
 }
 
+// The right knee's flexion on the acquisition thread, every 10th tick: the
+// hub's live pose of the tick and the simulated truth of the same tick (the
+// true thigh and shank orientations, in the ISB axes the body model uses, so
+// that the body layer's own decomposition gives the truth).
+struct KneeRecorder : mimu::hub::FrameConsumer {
+  mimu::hub::Hub* hub = nullptr;
+  std::size_t joint = 0;
+  std::atomic<bool> on{false};
+  std::mutex mu;
+  std::vector<std::pair<double, double>> live_truth;  // deg
+
+  void offer(const mimu::hub::FrameEvent& ev) override {
+    if (!on || ev.frame->tick % 10 != 0) return;
+    const json p = hub->control().live_body()->pose(*ev.frame);
+    if (p.is_null()) return;
+    // Simulator segment frame (x forward, y left, z up in the N-pose) to
+    // ISB (x anterior, y superior, z right): the columns are the ISB axes.
+    Eigen::Matrix3d isb;
+    isb.col(0) = Eigen::Vector3d::UnitX();
+    isb.col(1) = Eigen::Vector3d::UnitZ();
+    isb.col(2) = -Eigen::Vector3d::UnitY();
+    const Quatd to_isb = mimu::math::quat_from_rotation_matrix<double>(isb);
+    mimu::hub::SimChainSource* sim = hub->sim_source();
+    const Quatd thigh = mimu::math::quat_multiply<double>(sim->truth_segment(1), to_isb);
+    const Quatd shank = mimu::math::quat_multiply<double>(sim->truth_segment(2), to_isb);
+    const double truth = mimu::body::joint_angles(mimu::body::JointType::kKnee,
+                                                  mimu::body::Side::kRight, thigh, shank)
+                             .deg[0];
+    std::lock_guard lock(mu);
+    live_truth.emplace_back(p["angles"][joint][0].get<double>(), truth);
+  }
+};
+
 TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
-  HubProcess hub("body");
-  ASSERT_NE(hub.port, 0) << hub.output();
-  auto admin = hub.client(true);
+  // In-process, so that the simulated truth of every tick can be read beside
+  // the hub's pose of it; the requests still go through the protocol.
+  const fs::path dir = fs::temp_directory_path() / ("mimu_hub_live_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  mimu::hub::HubOptions o;
+  o.server.port = 0;
+  o.token = kToken;
+  o.record_dir = dir;
+  o.body_model = fs::path(MIMU_SOURCE_DIR) / "config/body/lower_body.json";
+  mimu::hub::Hub hub(o);
+  auto rec = std::make_shared<KneeRecorder>();
+  rec->hub = &hub;
+  hub.pipeline().add_consumer(rec);
+  hub.start();
+  mimu::hub::ClientOptions co;
+  co.port = hub.port();
+  co.token = kToken;
+  co.timeout = 20s;
+  mimu::hub::HubClient admin(co);
+
+  // Walking first, so that the subject must stop for the still phase: the
+  // calibration then rests on how the simulated suit stops, as a real one.
+  std::this_thread::sleep_for(5500ms);
   const json bad = admin.request("body_calibrate", {{"static_s", 0.2}});
   EXPECT_FALSE(bad["ok"].get<bool>());
   const json started = admin.request("body_calibrate", {{"static_s", 3.0}, {"functional_s", 6.0}});
@@ -182,28 +241,52 @@ TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
   ASSERT_EQ(done["calibration"]["error"], "") << done.dump();
   EXPECT_EQ(done["calibration"]["source"], "calibrated");
   EXPECT_EQ(done["calibration"]["method"], "static+functional");
-  // Walking now: the right knee flexes through its gait range (about 0 to
-  // 60 degrees); sampled over 2 s.
   std::size_t knee = 99;
   for (std::size_t j = 0; j < done["joints"].size(); ++j)
     if (done["joints"][j]["name"] == "knee_r") knee = j;
   ASSERT_LT(knee, 6u);
-  double lo = 1e9, hi = -1e9;
-  for (int i = 0; i < 40; ++i) {
-    const json b = admin.request("body");
-    const double f = b["pose"]["angles"][knee][0].get<double>();
-    lo = std::min(lo, f);
-    hi = std::max(hi, f);
-    std::this_thread::sleep_for(50ms);
+
+  // Walking on: 3 s of the right knee, the hub's angle against the truth of
+  // the same tick. The zero and the excursion both count: the live knee
+  // must follow the simulated one through the gait (about 0 to 60 degrees).
+  rec->joint = knee;
+  rec->on = true;
+  std::this_thread::sleep_for(3s);
+  rec->on = false;
+  std::vector<std::pair<double, double>> kt;
+  {
+    std::lock_guard lock(rec->mu);
+    kt = rec->live_truth;
   }
-  // The excursion is asserted, not the zero: the zero depends on how well
-  // each filter has settled after the simulated subject's jump into the
-  // rest pose (measured: about -21 to 68 degrees, an offset of about 20).
-  EXPECT_GT(hi - lo, 25.0) << lo << " .. " << hi;
-  EXPECT_GT(lo, -30.0);
-  EXPECT_LT(hi, 90.0);
+  ASSERT_GE(kt.size(), 50u);
+  double lo = 1e9, hi = -1e9, tlo = 1e9, thi = -1e9, worst = 0, mean = 0;
+  for (const auto& [live, truth] : kt) {
+    lo = std::min(lo, live);
+    hi = std::max(hi, live);
+    tlo = std::min(tlo, truth);
+    thi = std::max(thi, truth);
+    worst = std::max(worst, std::abs(live - truth));
+    mean += (live - truth) / static_cast<double>(kt.size());
+  }
+  const std::string range =
+      fmt::format("live {:.1f} .. {:.1f}, truth {:.1f} .. {:.1f} deg", lo, hi, tlo, thi);
+  // The truth walks: the sample covers the stance and the swing.
+  EXPECT_LT(tlo, 10.0) << range;
+  EXPECT_GT(thi, 40.0) << range;
+  // Measured (Release): offset -0.2 deg, largest difference 0.8 deg.
+  EXPECT_LT(std::abs(mean), 2.0) << range;
+  EXPECT_LT(worst, 5.0) << range;
+  EXPECT_GT(lo, -10.0) << range;
+  EXPECT_LT(hi, 75.0) << range;
+  std::printf(
+      "knee_r after the live calibration: %s, offset %.2f, largest difference %.2f deg (%zu "
+      "ticks)\n",
+      range.c_str(), mean, worst, kt.size());
   const json st = admin.request("status");
   EXPECT_EQ(st["body"]["source"], "calibrated");
+  hub.stop();
+  std::error_code ec;
+  fs::remove_all(dir, ec);
 }
 
 TEST(HubLive, MagnetometerSweepIsAppliedOnlyWhenTheGatePasses) {
