@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <sstream>
 
@@ -196,6 +197,70 @@ TEST(SimTruth, MovingAccelerationIsConsistentWithPosition) {
   }
   EXPECT_GT(peak, 5.0);  // a foot in gait accelerates strongly
   EXPECT_LT(worst, 0.05);
+}
+
+// A stop and a walk on (the hub's simulated subject told to stand, then to
+// walk): the readings follow the motion through both (the rate integrates
+// to the orientation, the specific force is the position's second
+// difference), the subject stands still in between, and once back at full
+// pace the motion is the uninterrupted gait's shifted in time. A stream
+// started in the middle reads the same truth as the whole run.
+TEST(SimTruth, StopAndWalkOnFollowTheMotionAndRejoinTheGait) {
+  sim::ScenarioConfig c = config("walking", 13.0);
+  c.internal_rate_hz = 2000;  // the hub's rate (0.5 ms RK4: ~5e-8 rad in walking)
+  c.gait.stop_s = 5.5;
+  c.gait.restart_s = 7.5;
+  const sim::Scenario sc = sim::build_scenario(c);
+  const sim::NodeOutput o = sim::simulate_node(sc, 3, sim::sim_options(c));  // a foot
+  EXPECT_LT(o.max_integration_error_rad, 1e-7);
+  const double dt = 1e-3;
+  double worst_acc = 0, rest_rate = 0, rest_force = 0, peak = 0;
+  for (std::size_t k = 4000; k + 2 < o.truth_pos.size(); ++k) {
+    const Vec3 a_fd = (-o.truth_pos[k + 2] + 16 * o.truth_pos[k + 1] - 30 * o.truth_pos[k] +
+                       16 * o.truth_pos[k - 1] - o.truth_pos[k - 2]) /
+                      (12 * dt * dt);
+    const Vec3 a = math::rotate<double>(o.quat[k], o.truth_acc[k]) - Vec3(0, 0, 9.81);
+    worst_acc = std::max(worst_acc, (a - a_fd).norm());
+    peak = std::max(peak, a.norm());
+    const double t = static_cast<double>(k) * dt;
+    if (t > 6.31 && t < 7.49) {  // stopped (5.5 + 0.8 s) until the walk on
+      rest_rate = std::max(rest_rate, o.truth_gyr[k].norm());
+      rest_force = std::max(rest_force, a.norm());
+    }
+  }
+  EXPECT_GT(peak, 5.0);
+  EXPECT_LT(worst_acc, 0.05);
+  EXPECT_LT(rest_rate, 1e-9);
+  EXPECT_LT(rest_force, 1e-6);
+
+  sim::GaitParams plain = c.gait;
+  plain.stop_s = plain.restart_s = std::numeric_limits<double>::infinity();
+  const sim::GaitModel stopped(c.gait, c.seed), walked(plain, c.seed);
+  const double shift = stopped.time_shift_s();
+  EXPECT_NEAR(shift, 7.5 - 5.5 + 0.5 * (2.0 - 0.8), 1e-12);
+  double worst_q = 0, worst_w = 0, worst_p = 0;
+  for (int seg = 0; seg < sim::kSegmentCount; ++seg)
+    for (double t = 9.5 + 1.0 / 0.95 + 0.1; t < 13.0; t += 0.0173) {
+      const auto a = stopped.segment_rotation(seg, t), b = walked.segment_rotation(seg, t - shift);
+      worst_q = std::max(worst_q, math::quat_angle_between<double>(a.q, b.q));
+      worst_w = std::max(worst_w, (a.w - b.w).norm());
+      worst_p = std::max(
+          worst_p, (stopped.segment_origin(seg, t) - walked.segment_origin(seg, t - shift)).norm());
+    }
+  EXPECT_LT(worst_q, 1e-9);
+  EXPECT_LT(worst_w, 1e-6);
+  EXPECT_LT(worst_p, 1e-9);
+
+  sim::NodeStream stream(sc, 3, sim::sim_options(c), 5.0);
+  double worst_stream = 0;
+  for (std::size_t k = 5000; k < 6500; ++k) {
+    const sim::NodeStream::Sample& s = stream.next();
+    EXPECT_NEAR(s.t, static_cast<double>(k) * dt, 1e-9);
+    worst_stream = std::max(worst_stream, math::quat_angle_between<double>(s.quat, o.quat[k]) +
+                                              (s.truth_gyr - o.truth_gyr[k]).norm() +
+                                              (s.truth_acc - o.truth_acc[k]).norm());
+  }
+  EXPECT_LT(worst_stream, 1e-6);
 }
 
 // A foot stands on the ground through its stance (a third of the running

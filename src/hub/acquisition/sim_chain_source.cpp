@@ -198,9 +198,11 @@ void SimChainSource::cue_subject(const std::string& cue) {
     p.stop_s = stop_s;
     p.restart_s = restart_s;
     const sim::GaitModel timing(p, config_.seed);
-    // Back to the loop a little after full pace, once the minimum-jerk
-    // ramp has flattened out over the acceleration's 5-point difference.
-    st.back_at_s = timing.restart_s() + timing.params().ramp_s + 0.05;
+    // Back to the loop a stride after full pace: a foot that landed while
+    // the subject sped up stands where the ramp put it until its next step
+    // (after that the motion is the loop's to rounding, SimTruth.StopAndWalkOn...).
+    st.back_at_s =
+        timing.restart_s() + timing.params().ramp_s + 1.0 / timing.params().stride_hz + 0.1;
     st.shift_s = timing.time_shift_s();
   }
 }
