@@ -139,44 +139,51 @@ std::shared_ptr<const sim::Scenario> SimChainSource::transition_scenario(double 
   return sc;
 }
 
+std::shared_ptr<const sim::Scenario> SimChainSource::scenario_for(double stop_s, double restart_s) {
+  // One scenario per chain (its nodes share the loop position, so they ask
+  // for the same times): one gait model, whose stance cache they share.
+  for (const Made& m : made_)
+    if (m.stop_s == stop_s && m.restart_s == restart_s) return m.scenario;
+  if (made_.size() >= 8) made_.erase(made_.begin());
+  made_.push_back({stop_s, restart_s, transition_scenario(stop_s, restart_s)});
+  return made_.back().scenario;
+}
+
+void SimChainSource::begin_stop(NodeState& st) {
+  // The stop starts at the next sample, or at full pace if the subject is
+  // still speeding up; until then the loop plays on.
+  const double stop_s =
+      std::max(st.position / kBaseRateHz, static_cast<double>(loop_from_) / kBaseRateHz);
+  st.transition = scenario_for(stop_s, std::numeric_limits<double>::infinity());
+  st.stream = std::make_unique<sim::NodeStream>(*st.transition, st.segment, sim_options_, stop_s);
+  st.stream_from = stop_s * kBaseRateHz;
+  st.next_t = stop_s;
+  st.restarting = false;
+  st.stand_pending = false;
+}
+
 void SimChainSource::cue_subject(const std::string& cue) {
   if (cue != "stand" && cue != "move") return;
   std::lock_guard lock(fault_mutex_);
-  const double gait_full_s = static_cast<double>(loop_from_) / kBaseRateHz;
-  // One scenario per chain (its nodes share the loop position).
-  struct Made {
-    double stop_s, restart_s;
-    std::shared_ptr<const sim::Scenario> scenario;
-  };
-  std::vector<Made> made;
-  auto scenario_for = [&](double stop_s, double restart_s) {
-    for (const Made& m : made)
-      if (m.stop_s == stop_s && m.restart_s == restart_s) return m.scenario;
-    made.push_back({stop_s, restart_s, transition_scenario(stop_s, restart_s)});
-    return made.back().scenario;
-  };
   if (cue == "stand") {
     for (NodeState& st : state_) {
-      if (st.stream) continue;  // stopping or standing already (or walking on: it goes on)
+      if (st.stream && st.restarting) {
+        st.stand_pending = true;  // stops again once back at full pace
+        continue;
+      }
+      if (st.stream) continue;  // stopping or standing already
       if (st.position < static_cast<double>(rest_to_)) {
         // Still in the opening rest: it stays there, the rest plays in a loop.
         standing_ = rest_to_ > 1;
         continue;
       }
-      // The stop starts at the next sample, or at full pace if the subject
-      // is still speeding up; until then the loop plays on.
-      const double stop_s = std::max(st.position / kBaseRateHz, gait_full_s);
-      st.transition = scenario_for(stop_s, std::numeric_limits<double>::infinity());
-      st.stream =
-          std::make_unique<sim::NodeStream>(*st.transition, st.segment, sim_options_, stop_s);
-      st.stream_from = stop_s * kBaseRateHz;
-      st.next_t = stop_s;
-      st.restarting = false;
+      begin_stop(st);
     }
     return;
   }
   standing_ = false;
   for (NodeState& st : state_) {
+    st.stand_pending = false;
     if (!st.stream) {
       // In the opening rest: walking on starts where the rest ends, so that
       // the motion ramps up from the pose as on a session.
@@ -225,6 +232,7 @@ void SimChainSource::play_stream(NodeState& st, std::size_t steps, RawNodeSample
     st.stream.reset();
     st.transition.reset();
     st.restarting = false;
+    if (st.stand_pending) begin_stop(st);
   }
 }
 

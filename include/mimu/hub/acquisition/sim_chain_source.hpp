@@ -66,8 +66,8 @@ class SimChainSource : public NodeSource {
   /// full pace if it is still speeding up) and stands. "move": it walks on,
   /// ramping up over the gait's ramp_s, and once at full pace plays the
   /// loop again where the uninterrupted walk is at the same stride phase and
-  /// place. Every node of a chain stops and walks on together. Anything else
-  /// is ignored.
+  /// place (told to stand meanwhile, it stops again from there). Every node
+  /// of a chain stops and walks on together. Anything else is ignored.
   void cue_subject(const std::string& cue);
   /// The node's owner picks it up for a hand-held magnetometer sweep
   /// (sim/mag_sweep.hpp, "sweep") or straps it back on ("stop"): while
@@ -104,6 +104,7 @@ class SimChainSource : public NodeSource {
     std::unique_ptr<sim::NodeStream> stream;
     double stream_from = 0, next_t = 0;
     bool restarting = false;
+    bool stand_pending = false;  // told to stand while walking on
     double back_at_s = 0, shift_s = 0;
     std::size_t sweep_index = 0;
   };
@@ -128,6 +129,13 @@ class SimChainSource : public NodeSource {
   sim::SimOptions sim_options_;
   // The loop's scenario with a stop at stop_s (and a walk on at restart_s).
   std::shared_ptr<const sim::Scenario> transition_scenario(double stop_s, double restart_s) const;
+  struct Made {
+    double stop_s, restart_s;
+    std::shared_ptr<const sim::Scenario> scenario;
+  };
+  std::vector<Made> made_;  // the latest transition scenarios; guarded by fault_mutex_
+  std::shared_ptr<const sim::Scenario> scenario_for(double stop_s, double restart_s);
+  void begin_stop(NodeState& st);
   void play_stream(NodeState& st, std::size_t steps, RawNodeSample& r);
 };
 
