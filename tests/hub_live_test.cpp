@@ -175,7 +175,20 @@ struct KneeRecorder : mimu::hub::FrameConsumer {
   std::mutex mu;
   std::vector<std::pair<double, double>> live_truth;  // deg
 
+  // Through the calibration: the largest angle between a node's filter
+  // orientation and its true one.
+  std::atomic<bool> calibrating{false};
+  double worst_node_deg = 0;  // guarded by mu
+
   void offer(const mimu::hub::FrameEvent& ev) override {
+    if (calibrating && ev.frame->tick % 10 == 0) {
+      double worst = 0;
+      for (std::size_t i = 0; i < ev.frame->nodes.size(); ++i)
+        worst = std::max(worst, mimu::math::quat_angle_between<double>(
+                                    ev.frame->nodes[i].quat, hub->sim_source()->truth(i)));
+      std::lock_guard lock(mu);
+      worst_node_deg = std::max(worst_node_deg, worst * 180.0 / M_PI);
+    }
     if (!on || ev.frame->tick % 10 != 0) return;
     const json p = hub->control().live_body()->pose(*ev.frame);
     if (p.is_null()) return;
@@ -223,6 +236,7 @@ TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
   std::this_thread::sleep_for(5500ms);
   const json bad = admin.request("body_calibrate", {{"static_s", 0.2}});
   EXPECT_FALSE(bad["ok"].get<bool>());
+  rec->calibrating = true;
   const json started = admin.request("body_calibrate", {{"static_s", 3.0}, {"functional_s", 6.0}});
   ASSERT_TRUE(started["ok"].get<bool>()) << started.dump();
   const json again = admin.request("body_calibrate");
@@ -238,7 +252,17 @@ TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
                !r["calibration"]["error"].get<std::string>().empty();
       },
       90s);
+  rec->calibrating = false;
   ASSERT_EQ(done["calibration"]["error"], "") << done.dump();
+  {
+    // The subject slows into the N-pose and walks on with motion its gyros
+    // see: every filter stays on the truth (measured: 2.3 deg at most; a
+    // jump into the rest pose left them 35-47 deg off).
+    std::lock_guard lock(rec->mu);
+    EXPECT_LT(rec->worst_node_deg, 5.0);
+    std::printf("filters through the calibration: at most %.2f deg from the truth\n",
+                rec->worst_node_deg);
+  }
   EXPECT_EQ(done["calibration"]["source"], "calibrated");
   EXPECT_EQ(done["calibration"]["method"], "static+functional");
   std::size_t knee = 99;
