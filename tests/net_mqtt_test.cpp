@@ -335,7 +335,9 @@ TEST(MqttBroker, TwoRealHubsPublishSynchronisedAndTheCollectorMergesEveryFrame) 
   Collector collector(co);
   const auto dir = std::filesystem::temp_directory_path();
   const auto upper_log = dir / "mimu_hub_upper.log", lower_log = dir / "mimu_hub_lower.log";
-  const std::string hub = std::string(MIMU_CLI_PATH) + " hub --port 0 --nodes 7 --mqtt " + b;
+  // A 3 s walk in a loop: the stream is what is tested, not the motion.
+  const std::string hub =
+      std::string(MIMU_CLI_PATH) + " hub --port 0 --nodes 7 --sim-loop 3 --mqtt " + b;
   // Both hubs simulate their sessions at once (seconds, in a sanitized
   // build); the master then outlives the follower's clock sync (at most 5 s)
   // and its 2 s of streaming even when the follower's simulation ends late.

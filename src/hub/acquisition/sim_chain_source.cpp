@@ -26,12 +26,13 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
   c.duration_s = opt.loop_s;
   c.rate_hz = kBaseRateHz;
   c.seed = opt.seed;
-  // The motion integrated at twice the node rate (the simulator's default,
-  // 10 kHz, is for its truth-consistency checks): RK4 at 0.5 ms keeps the
-  // truth orientation within 5e-8 rad (walking) and 1.1e-6 rad (running) of
-  // the analytic one over 20 s, far below the sensors' noise, at under a
-  // third of the start-up time.
-  c.internal_rate_hz = 2 * kBaseRateHz;
+  // The motion integrated at the node rate (the simulator's default, 10 kHz,
+  // is for its truth-consistency checks; the rate only sets the RK4 step of
+  // the orientation, the sensors are sampled at the node rate either way):
+  // RK4 at 1 ms keeps the truth orientation within 2.8e-7 rad (walking) and
+  // 1.1e-5 rad (running) of the analytic one over 20 s, far below the
+  // sensors' noise, at a quarter less start-up time than at 2 kHz.
+  c.internal_rate_hz = kBaseRateHz;
   config_ = c;
   scenario_ = sim::build_scenario(c);
   sim_options_ = sim::sim_options(c);
@@ -109,7 +110,8 @@ SimChainSource::Segment SimChainSource::simulate_sweep(std::uint64_t seed) {
     c.duration_s = 60.0;
     c.rate_hz = kBaseRateHz;
     c.seed = seed + 1000;
-    c.internal_rate_hz = 4000;  // the sensor model's own rate; 4 x the node rate is enough
+    // RK4 at the node rate: within 8e-10 rad of the analytic sweep over 60 s.
+    c.internal_rate_hz = kBaseRateHz;
     c.calibrated = true;
     // Swept where the sweep is meant to be made: a uniform field, away
     // from the building's steel.
