@@ -180,7 +180,10 @@ struct KneeRecorder : mimu::hub::FrameConsumer {
   std::atomic<bool> calibrating{false};
   double worst_node_deg = 0;  // guarded by mu
 
+  std::atomic<std::uint64_t> last_tick{0};
+
   void offer(const mimu::hub::FrameEvent& ev) override {
+    last_tick = ev.frame->tick;
     if (calibrating && ev.frame->tick % 10 == 0) {
       double worst = 0;
       for (std::size_t i = 0; i < ev.frame->nodes.size(); ++i)
@@ -233,7 +236,10 @@ TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
 
   // Walking first, so that the subject must stop for the still phase: the
   // calibration then rests on how the simulated suit stops, as a real one.
-  std::this_thread::sleep_for(5500ms);
+  // 5.5 s of the hub's own time (1 kHz ticks), at full pace by then; a
+  // loaded sanitizer run can play slower than the wall clock.
+  for (int i = 0; i < 1200 && rec->last_tick < 5500; ++i) std::this_thread::sleep_for(50ms);
+  ASSERT_GE(rec->last_tick.load(), 5500u) << "the hub did not play 5.5 s within a minute";
   const json bad = admin.request("body_calibrate", {{"static_s", 0.2}});
   EXPECT_FALSE(bad["ok"].get<bool>());
   rec->calibrating = true;

@@ -232,6 +232,10 @@ try {
     return seen.size;
   });
   check('the body view is drawn', bodyColours > 20, `${bodyColours} distinct colours`);
+  // The simulated subject can stop at once only from full pace, which it
+  // reaches 5 s into the hub's time (3 s of rest, a 2 s ramp; 1 kHz ticks);
+  // a loaded sanitizer run can play slower than the wall clock.
+  await until('5.5 s of the hub\'s walk', async () => Math.max(...[...stream.frames.keys()]) >= 5500, 60000).catch(() => {});
   const calsBefore = (await getJson(port, '/api/body')).calibration.calibrations;
   await page.click('[data-testid=btn-body-calibrate]');
   await until('the still phase', () => page.evaluate(() => /stand still/.test(document.querySelector('[data-testid=body-step]').textContent)), 5000)
@@ -263,7 +267,13 @@ try {
       const i = window.mimu.bodyModel.joints.findIndex((j) => j.name === 'knee_r');
       return i;
     });
-    const flex = [...stream.frames.values()].filter((f) => f.body).slice(-100).map((f) => f.body.angles[knee][0]);
+    // The simulated subject walks on after the calibration, back to full
+    // pace over 2 s: the knee is judged over the 1.5 s (more than a
+    // stride) that follow that ramp.
+    const latestTick = () => Math.max(...[...stream.frames.keys()]);
+    const calibratedTick = latestTick();
+    await until('2.5 s of walking after the calibration', async () => latestTick() >= calibratedTick + 2500, 20000).catch(() => {});
+    const flex = [...stream.frames.values()].filter((f) => f.body).slice(-150).map((f) => f.body.angles[knee][0]);
     check('walking bends the right knee (flexion range > 20°)', Math.max(...flex) - Math.min(...flex) > 20,
       `${Math.min(...flex).toFixed(1)}° to ${Math.max(...flex).toFixed(1)}°`);
   }

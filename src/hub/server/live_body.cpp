@@ -72,8 +72,9 @@ void LiveBody::offer(const FrameEvent& ev) {
     std::lock_guard lock(mu_);
     last_ = ev.frame;
     if (phase_ != Phase::kStill && phase_ != Phase::kMoving) return;
-    if (t0_ns_ == 0) t0_ns_ = f.time_ns;
-    const double t = 1e-9 * static_cast<double>(f.time_ns - t0_ns_);
+    if (awaiting_cue_) return;
+    phase_t_s_ = phase_t_s_ < 0 ? 0.0 : phase_t_s_ + 1.0 / std::max(f.rate_hz, 1.0);
+    const double t = phase_t_s_;
     for (std::size_t i = 0; i < series_.size(); ++i) {
       const NodeFrame& n = f.nodes[node_of_segment_[i]];
       body::NodeSeries& s = series_[i];
@@ -108,13 +109,18 @@ json LiveBody::start_calibration(double static_s, double functional_s) {
     phase_ = Phase::kStill;
     static_s_ = static_s;
     functional_s_ = functional_s;
-    t0_ns_ = 0;
+    phase_t_s_ = -1.0;
+    awaiting_cue_ = true;
     error_.clear();
     warnings_.clear();
     series_.assign(model_.segments.size(), {});
     for (std::size_t i = 0; i < series_.size(); ++i) series_[i].name = model_.segments[i].node;
   }
   if (cue_) cue_("stand");
+  {
+    std::lock_guard lock(mu_);
+    awaiting_cue_ = false;
+  }
   return {{"phase", "still"}, {"static_s", static_s}, {"functional_s", functional_s}};
 }
 

@@ -92,7 +92,16 @@ class LiveBody : public FrameConsumer {
   std::shared_ptr<const Frame> last_;
   Phase phase_ = Phase::kIdle;
   double static_s_ = 0, functional_s_ = 0;
-  std::int64_t t0_ns_ = 0;
+  // Sample time since the still phase began (one 1 / rate per frame), not
+  // the frames' arrival times: a session played slower than real time (a
+  // loaded machine, a replay) keeps its phases on the motion's own clock.
+  // Negative until the first frame.
+  double phase_t_s_ = -1.0;
+  // Set from the start until the "stand" cue has been given: the still
+  // phase counts from the first frame after the cue, not after the request
+  // (a control thread preempted between the two would otherwise leave the
+  // subject's stop inside the static window).
+  bool awaiting_cue_ = false;
   std::vector<body::NodeSeries> series_;  // the capture, model order
   std::string error_;
   std::vector<std::string> warnings_;
