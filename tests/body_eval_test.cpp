@@ -34,6 +34,33 @@ mimu::body::SimSession walking_session(int seed, double walk_s, Tweak tweak) {
       o);
 }
 
+// The lower-body suit running from the start of the gait (no functional
+// phase), 20 deg mounting errors, sampled at 200 Hz from a 2 kHz simulation.
+template <typename Tweak>
+mimu::body::SimSession running_session(double walk_s, Tweak tweak) {
+  return walking_session(1, walk_s, [&](mimu::body::SimSessionOptions& o) {
+    o.scenario = "running";
+    o.functional_phase = false;
+    o.mount_offset_deg = 20;
+    tweak(o);
+  });
+}
+
+// A node's orientation RMSE against the truth from 1 s after full gait on.
+double node_rmse_deg(const mimu::body::SimSession& s, std::size_t i) {
+  const auto& n = s.nodes[i];
+  const auto& truth = s.recordings[i].ref_quat;
+  double sum = 0;
+  std::size_t count = 0;
+  for (std::size_t k = 0; k < n.size(); ++k) {
+    if (n.time_s[k] < s.full_gait_s + 1.0) continue;
+    const double e = mimu::math::quat_angle_between<double>(n.quat[k], truth[k]) * kRadToDeg;
+    sum += e * e;
+    ++count;
+  }
+  return std::sqrt(sum / static_cast<double>(count));
+}
+
 const mimu::body::SimSession& session() {
   static const mimu::body::SimSession s =
       walking_session(5, 8, [](mimu::body::SimSessionOptions& o) { o.mount_offset_deg = 20; });
@@ -201,30 +228,10 @@ TEST(BodyEval, UniformlyRandomMountsRecoveredWithoutNominalAxes) {
 // acceleration turns with the heading, and an accelerometer-levelled
 // filter cannot tell it from tilt (docs/experiments.md).
 TEST(BodyEval, TheRunningFootIsTrackedOnAStraightPath) {
-  mimu::body::SimSessionOptions o;
-  o.scenario = "running";
-  o.seed = 1;
-  o.rate_hz = 200;
-  o.internal_rate_hz = 2000;
-  o.walk_s = 6;
-  o.functional_phase = false;
-  o.mount_offset_deg = 20;
-  o.path_radius_m = 1000;
-  const auto s = mimu::body::simulate_session(
-      mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json"),
-      o);
+  const auto s =
+      running_session(6, [](mimu::body::SimSessionOptions& o) { o.path_radius_m = 1000; });
   for (std::size_t i = 0; i < s.model.segments.size(); ++i) {
-    const auto& n = s.nodes[i];
-    const auto& truth = s.recordings[i].ref_quat;
-    double sum = 0;
-    std::size_t count = 0;
-    for (std::size_t k = 0; k < n.size(); ++k) {
-      if (n.time_s[k] < s.full_gait_s + 1.0) continue;
-      const double e = mimu::math::quat_angle_between<double>(n.quat[k], truth[k]) * kRadToDeg;
-      sum += e * e;
-      ++count;
-    }
-    const double rmse = std::sqrt(sum / static_cast<double>(count));
+    const double rmse = node_rmse_deg(s, i);
     std::printf("running, straight: %-8s node orientation RMSE %.2f deg\n",
                 s.model.segments[i].name.c_str(), rmse);
     EXPECT_LT(rmse, 5.0) << s.model.segments[i].name;
@@ -236,40 +243,17 @@ TEST(BodyEval, TheRunningFootIsTrackedOnAStraightPath) {
 // on for the feet): the centripetal acceleration that keeps every other
 // segment at about 5.5 deg is absent while a foot stands.
 TEST(BodyEval, TheRunningFootIsTrackedOnTheCircleFromItsStances) {
-  mimu::body::SimSessionOptions o;
-  o.scenario = "running";
-  o.seed = 1;
-  o.rate_hz = 200;
-  o.internal_rate_hz = 2000;
-  o.walk_s = 12;
-  o.functional_phase = false;
-  o.mount_offset_deg = 20;
-  o.foot_stance_update = true;
-  auto s = mimu::body::simulate_session(
-      mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json"),
-      o);
-  const auto foot_rmse = [&](std::size_t i) {
-    const auto& n = s.nodes[i];
-    const auto& truth = s.recordings[i].ref_quat;
-    double sum = 0;
-    std::size_t count = 0;
-    for (std::size_t k = 0; k < n.size(); ++k) {
-      if (n.time_s[k] < s.full_gait_s + 1.0) continue;
-      const double e = mimu::math::quat_angle_between<double>(n.quat[k], truth[k]) * kRadToDeg;
-      sum += e * e;
-      ++count;
-    }
-    return std::sqrt(sum / static_cast<double>(count));
-  };
+  auto s =
+      running_session(12, [](mimu::body::SimSessionOptions& o) { o.foot_stance_update = true; });
   std::vector<std::size_t> feet;
   for (std::size_t i = 0; i < s.model.segments.size(); ++i)
     if (s.model.segments[i].joint_type == mimu::body::JointType::kAnkle) feet.push_back(i);
   ASSERT_EQ(feet.size(), 2u);
   std::vector<double> with;
-  for (std::size_t i : feet) with.push_back(foot_rmse(i));
+  for (std::size_t i : feet) with.push_back(node_rmse_deg(s, i));
   mimu::body::refuse_session(s, "robust", true, false);
   for (std::size_t j = 0; j < feet.size(); ++j) {
-    const double without = foot_rmse(feet[j]);
+    const double without = node_rmse_deg(s, feet[j]);
     std::printf(
         "running, 8 m circle: %-8s node orientation RMSE %.2f deg (%.2f without the "
         "stance update)\n",

@@ -9,6 +9,9 @@
 // most 1 ms. A sanitizer build is 5 to 15 times slower per instruction, so
 // it runs the same attack at 7 nodes x 200 Hz with a 25 ms p99 bound.
 //
+// The second test runs it all at SCHED_FIFO priority 50 (hub and honest
+// clients), as `mimu hub --realtime 50`.
+//
 // A measurement, not part of the suite (DISABLED_): on the shared 2-core
 // machine at a load average of 8 even the ASan build at 200 Hz starves (the
 // hub's I/O thread gets a fraction of a core). Run it on a quiet machine:
@@ -98,9 +101,11 @@ struct Tally {
   bool any = false;
 };
 
-}  // namespace
-
-TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrameAndLittleLatency) {
+// The attack against a hub whose acquisition, pipeline and I/O threads run
+// at SCHED_FIFO `realtime` (0: normal scheduling), as do the honest clients'
+// threads (on a network they would be on another machine, not sharing the
+// attacker's cores).
+void run_mixed_attack(int realtime) {
   // Room for the attack's 400-odd connections on both sides.
   rlimit rl{};
   getrlimit(RLIMIT_NOFILE, &rl);
@@ -120,9 +125,10 @@ TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrameAndLittleLat
     (void)std::freopen(err.c_str(), "w", stderr);
     const std::string tf = (dir / "token.txt").string();
     const std::string rate = std::to_string(kRateHz);
+    const std::string priority = std::to_string(realtime);
     execl(MIMU_CLI_PATH, MIMU_CLI_PATH, "hub", "--port", "0", "--nodes", "7", "--rate",
           rate.c_str(), "--sim-loop", "3", "--max-connections", "1024", "--token-file", tf.c_str(),
-          static_cast<char*>(nullptr));
+          "--realtime", priority.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
   std::uint16_t port = 0;
@@ -151,6 +157,7 @@ TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrameAndLittleLat
   std::atomic<int> ready{0};
   for (auto& t : tallies)
     honest.emplace_back([&, tp = &t] {
+      if (!hub::make_thread_realtime(realtime)) std::printf("client: SCHED_FIFO refused\n");
       hub::ClientOptions co;
       co.port = port;
       hub::HubClient c(co);
@@ -267,14 +274,16 @@ TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrameAndLittleLat
   double loadavg[3] = {-1, -1, -1};
   (void)getloadavg(loadavg, 3);
   std::printf(
-      "mixed attack, 10 s, 7 nodes x %d Hz: %llu frames to 4 honest clients, %llu lost; "
+      "mixed attack, 10 s, 7 nodes x %d Hz, SCHED_FIFO %d (0: off): %llu frames to 4 honest "
+      "clients, %llu lost; "
       "latency p50 %.0f us, p99 %.0f us (medians over the clients); %llu malformed "
       "connections (%.0f/s), %llu SSE bytes; hub RSS idle %ld kB, peak under attack %ld kB "
       "(+%ld kB); load average %.2f %.2f %.2f\n",
-      kRateHz, static_cast<unsigned long long>(messages), static_cast<unsigned long long>(lost),
-      percentile(p50s, 0.5), percentile(p99s, 0.5), static_cast<unsigned long long>(flood.load()),
-      static_cast<double>(flood.load()) / 10.0, static_cast<unsigned long long>(sse_bytes), idle_kb,
-      peak_kb, peak_kb - idle_kb, loadavg[0], loadavg[1], loadavg[2]);
+      kRateHz, realtime, static_cast<unsigned long long>(messages),
+      static_cast<unsigned long long>(lost), percentile(p50s, 0.5), percentile(p99s, 0.5),
+      static_cast<unsigned long long>(flood.load()), static_cast<double>(flood.load()) / 10.0,
+      static_cast<unsigned long long>(sse_bytes), idle_kb, peak_kb, peak_kb - idle_kb, loadavg[0],
+      loadavg[1], loadavg[2]);
   EXPECT_EQ(lost, 0u) << "honest clients lost frames";
   // Every client gets at least 80 % of the 10 s of frames (the rest is the
   // time their subscription and the attack take to start and stop).
@@ -288,6 +297,19 @@ TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrameAndLittleLat
   // above idle leaves room for the allocator and stays far from unbounded.
   EXPECT_LT(peak_kb - idle_kb, 64L * 1024) << "hub memory grew under attack";
   fs::remove_all(dir);
+}
+
+}  // namespace
+
+TEST(SecurityLoad, DISABLED_AMixedAttackCostsTheHonestClientsNoFrameAndLittleLatency) {
+  run_mixed_attack(0);
+}
+
+// The same at `mimu hub --realtime 50`, how a capture session is meant to be
+// run where the system allows it (docs/hub.md): the attacker's processes and
+// the hub's connections to them no longer delay the frames' threads.
+TEST(SecurityLoad, DISABLED_AtRealtimePriorityAMixedAttackCostsTheHonestClientsNoFrame) {
+  run_mixed_attack(50);
 }
 
 }  // namespace security_load_test
