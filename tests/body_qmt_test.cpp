@@ -440,10 +440,11 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
         e.c_str(), *lo, *hi, jump, e_stand, e_sit, 100 * e_walk_in, s.c_str(), *sflo, *sfhi, *salo,
         *sahi, 100 * sf_walk, 100 * sa_walk, 100 * sr_walk);
     // Reached: the standing elbows, a continuous elbow angle (flexion in
-    // (-90, 270]: no jump through +-180 deg), the walking shoulders. Not yet
-    // (docs/body.md, printed above): the elbow range over the whole
-    // recording (the right elbow reads up to about 186 deg while sitting
-    // down, both read down to -17..-34 deg while walking).
+    // (-90, 270]: no jump through +-180 deg), the walking shoulders. Not
+    // reached (README, printed above), nor with qmt's hand-tuned frames
+    // (HandTunedArmFramesLeaveTheElbowRangeToo): the elbow range over the
+    // whole recording (the right elbow reads up to about 186 deg while
+    // sitting down, both read down to -20..-34 deg while walking).
     EXPECT_GE(e_stand, -10.0) << e;
     EXPECT_LE(e_stand, 40.0) << e;
     EXPECT_LT(jump, 30.0) << e;
@@ -460,6 +461,73 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
   std::printf("shoulder_l abduction within +-20 deg walking without --arm-swing-tau: %.1f %%\n",
               100 * uncorrected);
   EXPECT_LT(uncorrected, share_within(c, "shoulder_l.abduction", 20, kWalking));
+}
+
+// The elbow goal (-10..150 deg) against qmt's own hand-tuned arm frames and
+// heading offsets, through mimu's angle code with no heading correction: the
+// offsets apply to mimu's 6D orientations as they stand, since both filters
+// start with the heading of the shortest rotation onto gravity (qmt's
+// OriEstIMU from identity; measured here within 0.6 deg per node). The
+// reference reads past 150 deg on the right elbow while sitting down and
+// below -10 deg on both while walking, as the automatic calibration does: no
+// sensor-to-segment frame reaches the goal on this recording.
+TEST_F(BodyQmt, HandTunedArmFramesLeaveTheElbowRangeToo) {
+  const std::string map = " --model " + kSource + "/config/body/upper_body.json --map " + kSource +
+                          "/config/body/qmt_upper_body.map.json";
+  const std::string cal = (dir_ / "hand_cal.json").string(), csv = (dir_ / "hand.csv").string();
+  CliResult r =
+      run("body calibrate " + file() + map + " --static 0.2:2.0 --functional 56:75 -o " + cal);
+  ASSERT_EQ(r.status, 0) << r.output;
+  {
+    auto c = mimu::body::read_body_calibration(cal);
+    std::ifstream in(kData / "qmt_hand_tuned.json");
+    const auto ref = nlohmann::json::parse(in).at("segments");
+    const std::map<std::string, std::string> names = {
+        {"thorax", "upper_back"},           {"head", "head"},
+        {"upper_arm_r", "upper_arm_right"}, {"forearm_r", "forearm_right"},
+        {"hand_r", "hand_right"},           {"upper_arm_l", "upper_arm_left"},
+        {"forearm_l", "forearm_left"},      {"hand_l", "hand_left"}};
+    for (auto& s : c.segments) {
+      const auto& seg = ref.at(names.at(s.segment));
+      const auto& q = seg.at("q_segment2sensor");
+      s.q_segment_in_sensor = mimu::math::Quat<double>(q[0].get<double>(), q[1].get<double>(),
+                                                       q[2].get<double>(), q[3].get<double>())
+                                  .normalized();
+      s.heading_offset_rad = seg.at("heading_offset_deg").get<double>() * std::numbers::pi / 180;
+      s.functional = false;
+      s.frame_source = "nominal";
+    }
+    mimu::body::write_body_calibration(cal, c);
+  }
+  r = run("body angles " + file() + map + " --calibration " + cal + " --joint-heading off -o " +
+          csv);
+  ASSERT_EQ(r.status, 0) << r.output;
+  const Csv c = read_csv(csv);
+  const auto& t = c.col("time_s");
+  for (const char* side : {"r", "l"}) {
+    const std::string e = std::string("elbow_") + side;
+    const auto& f = c.col(e + ".flexion");
+    double sit_down = -1e9, walk_lo = 1e9;
+    for (std::size_t k = 0; k < t.size(); ++k) {
+      if (t[k] >= 5.5 && t[k] < 8.0) sit_down = std::max(sit_down, f[k]);
+      for (const auto& [a, b] : kWalking)
+        if (t[k] >= a && t[k] < b) walk_lo = std::min(walk_lo, f[k]);
+    }
+    const double stand = mean_over(c, e + ".flexion", 0.2, 4.0);
+    const double sf_walk =
+        share_within(c, std::string("shoulder_") + side + ".flexion", 30, kWalking);
+    std::printf(
+        "hand-tuned %s: standing %.1f deg, largest 5.5-8 s %.1f deg, smallest walking %.1f deg; "
+        "shoulder flexion within +-30 deg walking %.1f %%\n",
+        e.c_str(), stand, sit_down, walk_lo, 100 * sf_walk);
+    // Where the reference is plausible (the standing elbow) it is applied right.
+    EXPECT_GE(stand, -10.0) << e;
+    EXPECT_LE(stand, 10.0) << e;
+    EXPECT_LT(walk_lo, -10.0) << e;
+    if (side[0] == 'r') {
+      EXPECT_GT(sit_down, 150.0) << e;
+    }
+  }
 }
 
 // The simulator's soft-tissue wobble (sim/soft_tissue.hpp) carries the
