@@ -444,7 +444,7 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
     // reached (README, printed above), nor with qmt's hand-tuned frames
     // (HandTunedArmFramesLeaveTheElbowRangeToo): the elbow range over the
     // whole recording (the right elbow reads up to about 186 deg while
-    // sitting down, both read down to -20..-34 deg while walking).
+    // sitting down, both read down to about -20 deg while walking).
     EXPECT_GE(e_stand, -10.0) << e;
     EXPECT_LE(e_stand, 40.0) << e;
     EXPECT_LT(jump, 30.0) << e;
@@ -461,6 +461,27 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
   std::printf("shoulder_l abduction within +-20 deg walking without --arm-swing-tau: %.1f %%\n",
               100 * uncorrected);
   EXPECT_LT(uncorrected, share_within(c, "shoulder_l.abduction", 20, kWalking));
+  // The swing says nothing about the elbow: the arm below the shoulder turns
+  // with the upper arm, so the elbow reads about what it reads without the
+  // shoulders' correction (only its own constraint, about the vertical,
+  // acts differently on the turned arm). Turning the upper arm alone put the
+  // right elbow's walking minimum at -33.5 deg against -18.0.
+  for (const char* side : {"r", "l"}) {
+    const std::string e = std::string("elbow_") + side + ".flexion";
+    auto walking_min = [&](const Csv& x) {
+      const auto& t = x.col("time_s");
+      const auto& f = x.col(e);
+      double lo = 1e9;
+      for (std::size_t k = 0; k < t.size(); ++k)
+        for (const auto& [a, b] : kWalking)
+          if (t[k] >= a && t[k] < b) lo = std::min(lo, f[k]);
+      return lo;
+    };
+    const double with = walking_min(c), without = walking_min(o);
+    std::printf("%s walking minimum %.1f deg (without --arm-swing-tau: %.1f)\n", e.c_str(), with,
+                without);
+    EXPECT_GE(with, without - 5.0) << e;
+  }
 }
 
 // The elbow goal (-10..150 deg) against qmt's own hand-tuned arm frames and

@@ -108,11 +108,20 @@ JointHeadingReport correct_joint_headings(const BodyModel& model, SegmentOrienta
           psi = math::wrap_angle(psi + std::min(1.0, dt / tau) * theta);
         // The upper arm turns about the vertical and back about its own long
         // axis: its long axis (and with it the arm's swing) turns, its frame
-        // about the long axis stays where the static pose put it, and the
-        // forearm keeps its own heading (the elbow's constraint, next, ties
-        // it to the upper arm).
-        qc[k] = math::quat_multiply<double>(math::quat_multiply<double>(about_vertical(psi), qc[k]),
-                                            Quatd(std::cos(0.5 * psi), 0, -std::sin(0.5 * psi), 0));
+        // about the long axis stays where the static pose put it. The arm
+        // below turns with it as one rigid body, as every heading correction
+        // turns its subtree: the swing says nothing about the elbow, whose
+        // angles stay those of the two sensors (the elbow's own constraint,
+        // next, corrects their relative heading). Turning the upper arm
+        // alone would measure the elbow's flexion about an axis psi off the
+        // one its sensors share.
+        const Quatd turned =
+            math::quat_multiply<double>(math::quat_multiply<double>(about_vertical(psi), qc[k]),
+                                        Quatd(std::cos(0.5 * psi), 0, -std::sin(0.5 * psi), 0));
+        const Quatd r = math::quat_multiply<double>(turned, math::quat_conjugate<double>(qc[k]));
+        qc[k] = turned;
+        for (std::size_t d : below)
+          seg.quats[d][k] = math::quat_multiply<double>(r, seg.quats[d][k]);
         worst = std::max(worst, std::abs(psi));
       }
       rep.joints.push_back(s.joint);

@@ -53,11 +53,12 @@
 // about the vertical, with time constant arm_swing_time_constant_s, and the
 // same turn back about its own long axis: the long axis (and with it
 // flexion and abduction) is corrected, its internal rotation stays what the
-// static pose gave. The forearm keeps its own heading (the elbow's
-// constraint, applied after, ties it to the upper arm). Any clear swing of
-// the hanging arm feeds it, not only gait's (a reach or lift beyond 45 deg
-// does not; still arms give no swing); between swings the turn found is
-// kept. The neck is left alone: the head turns on its own for long spells.
+// static pose gave. The forearm and hand turn with the upper arm as one
+// rigid body, so the elbow's angles stay those of its two sensors (the
+// elbow's constraint, applied after, corrects their relative heading). Any
+// clear swing of the hanging arm feeds it, not only gait's (a reach or lift
+// beyond 45 deg does not; still arms give no swing); between swings the
+// turn found is kept. The neck is left alone: the head turns on its own for long spells.
 #pragma once
 
 #include <string>
