@@ -9,7 +9,7 @@
 #    library, CLI, GoogleTest suites, firmware under QEMU (MIMU_FIRMWARE=ON
 #    makes a missing cross toolchain a configure error, not a skipped test),
 #    libFuzzer runs, the web page in headless Chromium; all under CTest.
-#    Then the Python module in an uninstrumented Release build (build-py:
+#    Then the Python module in an uninstrumented -O1 build (build-py:
 #    the module and the layers it links; its tests run the sanitizer build's
 #    CLI) and its pytest suite: an ASan-built
 #    extension cannot run in Debian's uninstrumented python3 (with the ASan
@@ -65,8 +65,10 @@ cmake --build build-test -j"$jobs"
 # fill those idle moments instead of following the suite.
 background_builds() {
   # Only the module and the layers it links are compiled again; its tests
-  # run the sanitizer build's CLI.
-  cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=Release -DMIMU_PYTHON=ON \
+  # run the sanitizer build's CLI. At -O1: a quarter less compile time than
+  # Release's -O3 (122 s of CPU against 164) and the same pytest time.
+  cmake -S . -B build-py -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -DNDEBUG" -DMIMU_PYTHON=ON \
     -DPython3_EXECUTABLE=/usr/bin/python3 -DMIMU_BUILD_TESTS=OFF -DMIMU_BUILD_BENCH=OFF \
     -DMIMU_FIRMWARE=OFF -DMIMU_WEB=OFF -DMIMU_PYTHON_TEST_CLI="$PWD/build-test/apps/mimu/mimu"
   cmake --build build-py -j"$jobs" --target mimu_python
@@ -94,7 +96,7 @@ if [ "$background_status" != 0 ]; then
   exit "$background_status"
 fi
 
-stage "pytest (Release Python module)"
+stage "pytest (uninstrumented Python module)"
 ctest --test-dir build-py --output-on-failure
 
 if [ "${MIMU_TEST_TSAN:-1}" = 0 ]; then
