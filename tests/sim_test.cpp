@@ -7,9 +7,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <sstream>
 
@@ -318,6 +320,97 @@ TEST(SimTruth, TheFootStandsThroughItsStance) {
     EXPECT_GT(share_g, walk ? 0.75 : 0.3) << name;
     EXPECT_LT(share_clipped, walk ? 0.001 : 0.03) << name;
     EXPECT_LT(peak, (walk ? 20.0 : 30.0) * 9.81) << name;
+  }
+}
+
+TEST(SimTruth, PhaseCacheGivesTheUncachedBits) {
+  // The gait model keeps the phases of recent times per thread; whatever
+  // the order the segments, their rotations, poses and joint angles are
+  // asked in (a chain in step, one segment alone, two models in turn), they
+  // must be the bits computing each anew gives.
+  struct Eval {
+    std::vector<double> v;
+    void add(const sim::RotState& r, const Vec3& p) {
+      v.insert(v.end(), r.q.data(), r.q.data() + 4);
+      v.insert(v.end(), r.w.data(), r.w.data() + 3);
+      v.insert(v.end(), p.data(), p.data() + 3);
+    }
+  };
+  auto bits_equal = [](const std::vector<double>& a, const std::vector<double>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+  };
+  struct Restore {
+    ~Restore() { sim::GaitModel::set_phase_cache(true); }
+  } restore;
+  std::vector<std::unique_ptr<sim::GaitModel>> models;
+  for (const char* name : {"walking", "running"}) {
+    for (int variant = 0; variant < 2; ++variant) {
+      sim::GaitParams g = sim::default_config(name).gait;
+      if (variant == 1) {
+        // Functional calibration, then a stop and a walk on.
+        g.functional_calibration = true;
+        g.stop_s = 24.3;
+        g.restart_s = 27.1;
+      } else {
+        g.stop_s = 7.2;  // a stop for good
+      }
+      models.push_back(std::make_unique<sim::GaitModel>(g, 7));
+    }
+  }
+  const std::size_t n = models.size();
+  std::vector<double> times;
+  for (double t = 0; t < 32; t += 0.0173) times.push_back(t);
+  // Every segment one time after another, the rotation then the pose, and
+  // the leg angles: uncached, then cached segment by segment over all times
+  // (each time asked for once per segment), then cached a chain in step
+  // with the models in turn and every time asked for twice.
+  auto evaluate = [&](const sim::GaitModel& m, double t, int seg, Eval& e) {
+    sim::RotState r;
+    const Vec3 p = m.segment_pose(seg, t, &r);
+    e.add(m.segment_rotation(seg, t), p);
+    e.add(r, m.segment_origin(seg, t));
+  };
+  auto legs = [](const sim::GaitModel& m, double t, Eval& e) {
+    for (int side = 0; side < 2; ++side) {
+      const sim::LegAngles a = m.leg_angles(side, t);
+      e.v.insert(e.v.end(), {a.hip_flexion, a.hip_abduction, a.knee_flexion, a.ankle_dorsiflexion});
+    }
+  };
+  std::vector<Eval> plain(n), by_segment(n), in_step(n);
+  sim::GaitModel::set_phase_cache(false);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int seg = 0; seg < sim::kSegmentCount; ++seg)
+      for (double t : times) evaluate(*models[i], t, seg, plain[i]);
+  for (std::size_t i = 0; i < n; ++i)
+    for (double t : times) legs(*models[i], t, plain[i]);
+  sim::GaitModel::set_phase_cache(true);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int seg = 0; seg < sim::kSegmentCount; ++seg)
+      for (double t : times) evaluate(*models[i], t, seg, by_segment[i]);
+  for (std::size_t i = 0; i < n; ++i)
+    for (double t : times) legs(*models[i], t, by_segment[i]);
+  std::vector<Eval> twice(n);
+  for (double t : times)
+    for (int seg = sim::kSegmentCount - 1; seg >= 0; --seg)
+      for (std::size_t i = 0; i < n; ++i) {
+        evaluate(*models[i], t, seg, in_step[i]);
+        evaluate(*models[i], t, seg, twice[i]);
+      }
+  for (std::size_t i = 0; i < n; ++i) {
+    // in_step holds the segments' values time after time: the plain order
+    // is segment after segment.
+    Eval reordered;
+    const std::size_t per = in_step[i].v.size() / times.size() / sim::kSegmentCount;
+    for (int seg = 0; seg < sim::kSegmentCount; ++seg)
+      for (std::size_t k = 0; k < times.size(); ++k) {
+        const std::size_t at = (k * sim::kSegmentCount + (sim::kSegmentCount - 1 - seg)) * per;
+        reordered.v.insert(reordered.v.end(), in_step[i].v.begin() + static_cast<long>(at),
+                           in_step[i].v.begin() + static_cast<long>(at + per));
+      }
+    for (double t : times) legs(*models[i], t, reordered);
+    EXPECT_TRUE(bits_equal(plain[i].v, by_segment[i].v)) << "model " << i;
+    EXPECT_TRUE(bits_equal(plain[i].v, reordered.v)) << "model " << i;
+    EXPECT_TRUE(bits_equal(in_step[i].v, twice[i].v)) << "model " << i;
   }
 }
 

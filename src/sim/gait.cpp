@@ -2,6 +2,7 @@
 
 #include <array>
 #include <atomic>
+#include <bit>
 #include <cmath>
 #include <numbers>
 
@@ -141,48 +142,130 @@ double five_point(double m2, double m1, double p1, double p2, double h) {
 constexpr double kDiffS = 1e-5;
 }  // namespace
 
+namespace {
+// Whether phase() keeps its per-thread cache (set_phase_cache).
+thread_local bool t_phase_cache_on = true;
+// Time offset of neighbour j (0..3) of the rates' five-point differences.
+double neighbour_dt(int j) {
+  return kDiffS * (j < 2 ? j - 2 : j - 1);
+}
+}  // namespace
+
+// The phases of the last few times asked for, per thread: the segments of a
+// chain, their rotations and their poses all ask for the same times (the
+// nodes of a chain simulated in step, SimChainSource), and each leg's
+// inverse kinematics at five neighbouring times is most of the simulator's
+// work. Keyed by the model and the time's exact bits, each part (the legs,
+// the feet) computed once when first needed: the same code on the same
+// inputs, so a hit returns exactly what computing anew would.
+struct GaitModel::PhaseCache {
+  struct Entry {
+    std::uint64_t model = 0;  // GaitModel::id_; 0: empty
+    std::uint64_t t_bits = 0;
+    bool leg[2] = {false, false}, foot[2] = {false, false};
+    Phase ph{};
+    StanceIk ik[2];
+  };
+  static constexpr std::size_t kEntries = 8;
+  std::array<Entry, kEntries> entries{};
+  std::size_t next = 0;
+};
+
+GaitModel::PhaseCache& GaitModel::thread_cache() {
+  // On the heap: a large static thread-local block can keep a module that
+  // links the library from loading.
+  thread_local std::unique_ptr<PhaseCache> cache;
+  if (!cache) cache = std::make_unique<PhaseCache>();
+  return *cache;
+}
+
+void GaitModel::set_phase_cache(bool on) {
+  t_phase_cache_on = on;
+}
+
 GaitModel::Phase GaitModel::phase(double t, int seg) const {
   // Only what segment `seg` needs (-1: everything): the pelvis no leg, a
   // thigh or shank its own leg's hip and knee, a foot its ankle too.
   const bool all = seg < 0;
   const bool legs[2] = {all || (seg >= 1 && seg <= 3), all || seg >= 4};
   const bool feet[2] = {all || seg == 3, all || seg == 6};
-  Phase ph = legs_phase(t, legs);
-  for (int side = 0; side < 2; ++side) {
-    if (!feet[side]) continue;
-    const double phi = ph.phi + 0.5 * side;
-    const Val c = ankle_dorsiflexion(p_.kind, phi);
-    const Timed curve{ph.e * c.v, ph.de * c.v + ph.e * c.d * ph.dphi};
-    ph.ankle_flex[side] = curve;
-    ph.ankle_inv[side] = ph.ankle_rot[side] = Timed{};
-    const Timed h = stance_hold(ph, side, swing_blend());
-    const Timed b{ph.e * h.v, ph.de * h.v + ph.e * h.d};
-    if (b.v <= 0) continue;
-    // Through the stance the ankle is whatever keeps the foot planted
-    // (heading and pitch from the ground, no roll) under the shank, blended
-    // by the stance hold so that it joins the curve in the swing; rates by
-    // central difference, as the stance leg's.
-    constexpr double dt = kDiffS;
-    Vec3 at[4];
-    for (int j = 0; j < 4; ++j) {
-      const double tj = t + dt * (j < 2 ? j - 2 : j - 1);
-      Phase pj = base_phase(tj);
-      double hip = 0, knee = 0;
-      stance_leg_angles(pj, side, hip, knee);
-      pj.hip_flex[side] = {hip, 0};
-      pj.knee_flex[side] = {knee, 0};
-      at[j] = planted_ankle(pj, side);
-    }
-    const Vec3 a0 = planted_ankle(ph, side);
-    auto blend = [&](const Timed& n, int i) {
-      const Timed k{a0[i], five_point(at[0][i], at[1][i], at[2][i], at[3][i], dt)};
-      return Timed{(1 - b.v) * n.v + b.v * k.v, (1 - b.v) * n.d + b.v * k.d + b.d * (k.v - n.v)};
-    };
-    ph.ankle_flex[side] = blend(curve, 0);
-    ph.ankle_inv[side] = blend(Timed{}, 1);
-    ph.ankle_rot[side] = blend(Timed{}, 2);
+  if (!t_phase_cache_on) {
+    Phase ph = base_phase(t);
+    StanceIk ik[2];
+    for (int side = 0; side < 2; ++side)
+      if (legs[side]) leg_phase(t, ph, side, ik[side]);
+    for (int side = 0; side < 2; ++side)
+      if (feet[side]) foot_phase(t, ph, side, ik[side]);
+    return ph;
   }
-  return ph;
+  PhaseCache& c = thread_cache();
+  const auto bits = std::bit_cast<std::uint64_t>(t);
+  PhaseCache::Entry* e = nullptr;
+  for (PhaseCache::Entry& x : c.entries)
+    if (x.model == id_ && x.t_bits == bits) e = &x;
+  if (!e) {
+    e = &c.entries[c.next];
+    c.next = (c.next + 1) % PhaseCache::kEntries;
+    e->model = id_;
+    e->t_bits = bits;
+    e->leg[0] = e->leg[1] = e->foot[0] = e->foot[1] = false;
+    e->ph = base_phase(t);
+  }
+  for (int side = 0; side < 2; ++side) {
+    if ((legs[side] || feet[side]) && !e->leg[side]) {
+      leg_phase(t, e->ph, side, e->ik[side]);
+      e->leg[side] = true;
+    }
+    if (feet[side] && !e->foot[side]) {
+      foot_phase(t, e->ph, side, e->ik[side]);
+      e->foot[side] = true;
+    }
+  }
+  return e->ph;
+}
+
+void GaitModel::foot_phase(double t, Phase& ph, int side, const StanceIk& ik) const {
+  const double phi = ph.phi + 0.5 * side;
+  const Val c = ankle_dorsiflexion(p_.kind, phi);
+  const Timed curve{ph.e * c.v, ph.de * c.v + ph.e * c.d * ph.dphi};
+  ph.ankle_flex[side] = curve;
+  ph.ankle_inv[side] = ph.ankle_rot[side] = Timed{};
+  const Timed h = stance_hold(ph, side, swing_blend());
+  const Timed b{ph.e * h.v, ph.de * h.v + ph.e * h.d};
+  if (b.v <= 0) return;
+  // Through the stance the ankle is whatever keeps the foot planted
+  // (heading and pitch from the ground, no roll) under the shank, blended
+  // by the stance hold so that it joins the curve in the swing; rates by
+  // central difference, as the stance leg's, at the same neighbouring
+  // times, whose inverse kinematics leg_phase kept.
+  constexpr double dt = kDiffS;
+  StanceIk own;
+  const StanceIk* k = &ik;
+  if (!ik.valid) {
+    // Not kept (the leg's own stance hold was zero): computed here.
+    for (int j = 0; j < 4; ++j) {
+      own.at[j] = base_phase(t + neighbour_dt(j));
+      stance_leg(own.at[j], side, own.hip[j], own.knee[j]);
+    }
+    k = &own;
+  }
+  Vec3 at[4];
+  for (int j = 0; j < 4; ++j) {
+    Phase pj = k->at[j];
+    double hip = 0, knee = 0;
+    stance_leg_angles(pj, side, k->hip[j], k->knee[j], hip, knee);
+    pj.hip_flex[side] = {hip, 0};
+    pj.knee_flex[side] = {knee, 0};
+    at[j] = planted_ankle(pj, side);
+  }
+  const Vec3 a0 = planted_ankle(ph, side);
+  auto blend = [&](const Timed& n, int i) {
+    const Timed kk{a0[i], five_point(at[0][i], at[1][i], at[2][i], at[3][i], dt)};
+    return Timed{(1 - b.v) * n.v + b.v * kk.v, (1 - b.v) * n.d + b.v * kk.d + b.d * (kk.v - n.v)};
+  };
+  ph.ankle_flex[side] = blend(curve, 0);
+  ph.ankle_inv[side] = blend(Timed{}, 1);
+  ph.ankle_rot[side] = blend(Timed{}, 2);
 }
 
 Vec3 GaitModel::planted_ankle(const Phase& ph, int side) const {
@@ -205,50 +288,47 @@ Vec3 GaitModel::planted_ankle(const Phase& ph, int side) const {
   return Vec3(e.yaw, e.pitch, e.roll) / math::kRadPerDeg;
 }
 
-void GaitModel::stance_leg_angles(const Phase& ph, int side, double& hip, double& knee) const {
-  // The leg's hip and knee (values only) as legs_phase blends them.
+void GaitModel::stance_leg_angles(const Phase& ph, int side, double ik_hip, double ik_knee,
+                                  double& hip, double& knee) const {
+  // The leg's hip and knee (values only) as leg_phase blends them, from the
+  // inverse kinematics' ik_hip and ik_knee at ph.
   const double phi = ph.phi + 0.5 * side;
   const double h = ph.e * stance_hold(ph, side, swing_blend()).v;
   hip = ph.e * hip_flexion(p_.kind, phi).v;
   knee = ph.e * knee_flexion(p_.kind, phi).v;
   if (h <= 0) return;
-  double ih = 0, ik = 0;
-  stance_leg(ph, side, ih, ik);
-  hip = (1 - h) * hip + h * ih;
-  knee = (1 - h) * knee + h * ik;
+  hip = (1 - h) * hip + h * ik_hip;
+  knee = (1 - h) * knee + h * ik_knee;
 }
 
-GaitModel::Phase GaitModel::legs_phase(double t, const bool legs[2]) const {
-  Phase ph = base_phase(t);
-  for (int side = 0; side < 2; ++side) {
-    if (!legs[side]) continue;
-    const double phi = ph.phi + 0.5 * side;
-    auto timed = [&](const Val& c) {
-      return Timed{ph.e * c.v, ph.de * c.v + ph.e * c.d * ph.dphi};
-    };
-    const Timed hip = timed(hip_flexion(p_.kind, phi)), kn = timed(knee_flexion(p_.kind, phi));
-    ph.hip_flex[side] = hip;
-    ph.knee_flex[side] = kn;
-    const Timed h = stance_hold(ph, side, swing_blend());
-    const Timed b{ph.e * h.v, ph.de * h.v + ph.e * h.d};
-    if (b.v <= 0) continue;
-    // The stance leg's angles and their rates (central difference: the
-    // inverse kinematics is smooth, and at 10 us the difference is exact to
-    // far below the simulator's integration error).
-    constexpr double dt = kDiffS;
-    double hip0 = 0, knee0 = 0, hs[4], ks[4];
-    stance_leg(ph, side, hip0, knee0);
-    for (int j = 0; j < 4; ++j)
-      stance_leg(base_phase(t + dt * (j < 2 ? j - 2 : j - 1)), side, hs[j], ks[j]);
-    const Timed ih{hip0, five_point(hs[0], hs[1], hs[2], hs[3], dt)},
-        ik{knee0, five_point(ks[0], ks[1], ks[2], ks[3], dt)};
-    auto blend = [&](const Timed& n, const Timed& k) {
-      return Timed{(1 - b.v) * n.v + b.v * k.v, (1 - b.v) * n.d + b.v * k.d + b.d * (k.v - n.v)};
-    };
-    ph.hip_flex[side] = blend(hip, ih);
-    ph.knee_flex[side] = blend(kn, ik);
+void GaitModel::leg_phase(double t, Phase& ph, int side, StanceIk& ik) const {
+  ik.valid = false;
+  const double phi = ph.phi + 0.5 * side;
+  auto timed = [&](const Val& c) { return Timed{ph.e * c.v, ph.de * c.v + ph.e * c.d * ph.dphi}; };
+  const Timed hip = timed(hip_flexion(p_.kind, phi)), kn = timed(knee_flexion(p_.kind, phi));
+  ph.hip_flex[side] = hip;
+  ph.knee_flex[side] = kn;
+  const Timed h = stance_hold(ph, side, swing_blend());
+  const Timed b{ph.e * h.v, ph.de * h.v + ph.e * h.d};
+  if (b.v <= 0) return;
+  // The stance leg's angles and their rates (central difference: the
+  // inverse kinematics is smooth, and at 10 us the difference is exact to
+  // far below the simulator's integration error).
+  constexpr double dt = kDiffS;
+  double hip0 = 0, knee0 = 0;
+  stance_leg(ph, side, hip0, knee0);
+  for (int j = 0; j < 4; ++j) {
+    ik.at[j] = base_phase(t + neighbour_dt(j));
+    stance_leg(ik.at[j], side, ik.hip[j], ik.knee[j]);
   }
-  return ph;
+  ik.valid = true;
+  const Timed ih{hip0, five_point(ik.hip[0], ik.hip[1], ik.hip[2], ik.hip[3], dt)},
+      ikn{knee0, five_point(ik.knee[0], ik.knee[1], ik.knee[2], ik.knee[3], dt)};
+  auto blend = [&](const Timed& n, const Timed& k) {
+    return Timed{(1 - b.v) * n.v + b.v * k.v, (1 - b.v) * n.d + b.v * k.d + b.d * (k.v - n.v)};
+  };
+  ph.hip_flex[side] = blend(hip, ih);
+  ph.knee_flex[side] = blend(kn, ikn);
 }
 
 namespace {
@@ -387,6 +467,7 @@ GaitModel::Phase GaitModel::base_phase(double t) const {
   ph.psi = psi0_ + sigma_ * ph.s / p_.path_radius_m;
   ph.dpsi = sigma_ * p_.speed_m_s * ph.e / p_.path_radius_m;
   functional_angles(t, ph);
+  ph.pelvis = pelvis_rotation(ph);
   return ph;
 }
 
@@ -503,7 +584,7 @@ LegAngles GaitModel::leg_angles(int side, double t) const {
   return a;
 }
 
-RotState GaitModel::pelvis(const Phase& ph) const {
+RotState GaitModel::pelvis_rotation(const Phase& ph) const {
   // Heading plus pelvic rotation (about z), tilt (about the lateral y) and
   // obliquity (about the forward x), all with the stride.
   const double amp = p_.kind == GaitKind::kWalking ? 1.0 : 1.5;

@@ -145,6 +145,10 @@ class GaitModel {
   /// Whether foot `side` (0 right, 1 left) is on the ground at t (always,
   /// before the gait starts).
   bool stance(int side, double t) const;
+  /// Every model keeps the gait phases of the last few times it was asked
+  /// for on each thread (the segments of a chain ask for the same times);
+  /// off, each is computed anew, to the same bits. For tests; per thread.
+  static void set_phase_cache(bool on);
 
  private:
   // A value and its time derivative.
@@ -163,10 +167,23 @@ class GaitModel {
     // in stance; the ankle's (dorsiflexion, then inversion and rotation,
     // the ISB ankle angles) what keeps the standing foot planted.
     Timed hip_flex[2], knee_flex[2], ankle_flex[2], ankle_inv[2], ankle_rot[2];
+    // The pelvis (pelvis_rotation of the above), which every segment and
+    // the legs' geometry start from.
+    RotState pelvis;
   };
   void functional_angles(double t, Phase& ph) const;
+  // A standing leg's inverse kinematics at the four neighbouring times of
+  // its rates' five-point difference (the base phase there, and hip and
+  // knee flexion, deg): the foot's own rates difference at the same times.
+  struct StanceIk {
+    bool valid = false;
+    Phase at[4];
+    double hip[4], knee[4];
+  };
+  struct PhaseCache;
+  static PhaseCache& thread_cache();
   // The phase and joint angles at t: all of them, or (seg >= 0) what that
-  // segment's rotation needs.
+  // segment's rotation needs (more, from the cache).
   Phase phase(double t, int seg = -1) const;
   Phase base_phase(double t) const;
   // The point on the walkway at ph, and the pelvis from it (height, bounce,
@@ -204,11 +221,15 @@ class GaitModel {
   Timed foot_pitch_deg(const Phase& ph, int side) const;
   // The ankle angles (deg) that plant foot `side` under its shank at ph.
   Vec3 planted_ankle(const Phase& ph, int side) const;
-  // The phase with the hip and knee of the legs asked for, not yet the
-  // ankles; and one leg's hip and knee values alone.
-  Phase legs_phase(double t, const bool legs[2]) const;
-  void stance_leg_angles(const Phase& ph, int side, double& hip, double& knee) const;
-  RotState pelvis(const Phase& ph) const;
+  // Leg `side`'s hip and knee into ph (its base phase at t), keeping the
+  // stance leg's inverse kinematics in ik; then its ankle, from ik.
+  void leg_phase(double t, Phase& ph, int side, StanceIk& ik) const;
+  void foot_phase(double t, Phase& ph, int side, const StanceIk& ik) const;
+  // One leg's hip and knee values alone, from the inverse kinematics' values.
+  void stance_leg_angles(const Phase& ph, int side, double ik_hip, double ik_knee, double& hip,
+                         double& knee) const;
+  RotState pelvis(const Phase& ph) const { return ph.pelvis; }
+  RotState pelvis_rotation(const Phase& ph) const;
   // Hip, knee or ankle state of leg `side` (0 right, 1 left).
   RotState thigh(const Phase& ph, int side) const;
   RotState knee(const Phase& ph, int side) const;
