@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 
 #include "mimu/hub/acquisition/pipeline.hpp"
@@ -38,15 +39,32 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
   sim_options_ = sim::sim_options(c);
   const sim::Scenario& sc = scenario_;
   const sim::SimOptions& so = sim_options_;
+  // The segments simulated in step, sample by sample (the samples
+  // sim::simulate_node gives, node by node): they ask the one gait model for
+  // the same times, whose phase (each standing leg's inverse kinematics,
+  // most of the work) it then computes once for all of them.
+  const auto n = static_cast<std::size_t>(std::floor(sc.duration_s * so.rate_hz + 1e-9));
+  if (n == 0) throw std::invalid_argument("sim chain: the loop gives no sample");
+  std::vector<std::unique_ptr<sim::NodeStream>> streams;
   for (std::size_t i = 0; i < sc.nodes.size(); ++i) {
-    sim::NodeOutput out = sim::simulate_node(sc, i, so);
+    streams.push_back(std::make_unique<sim::NodeStream>(sc, i, so));
     Segment s;
-    s.gyr = std::move(out.gyr);
-    s.acc = std::move(out.acc);
-    s.mag = std::move(out.mag);
-    s.quat = std::move(out.quat);
-    s.calibration = out.calibration;
+    s.gyr.reserve(n);
+    s.acc.reserve(n);
+    s.mag.reserve(n);
+    s.quat.reserve(n);
+    s.calibration = streams.back()->calibration();
     segments_.push_back(std::move(s));
+  }
+  for (std::size_t k = 0; k < n; ++k) {
+    for (std::size_t i = 0; i < streams.size(); ++i) {
+      const sim::NodeStream::Sample& smp = streams[i]->next();
+      Segment& s = segments_[i];
+      s.gyr.push_back(smp.gyr);
+      s.acc.push_back(smp.acc);
+      s.mag.push_back(smp.mag);
+      s.quat.push_back(smp.quat);
+    }
   }
   loop_samples_ = segments_.front().gyr.size();
   // The loop restarts after the standing rest and the ramp, so that the

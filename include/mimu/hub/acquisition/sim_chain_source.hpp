@@ -36,7 +36,7 @@ struct SimChainOptions {
 
 class SimChainSource : public NodeSource {
  public:
-  /// Simulates the segments (about 0.01 s of CPU per simulated second per segment).
+  /// Simulates the segments (about 0.004 s of CPU per simulated second per segment).
   /// Throws std::invalid_argument for a bad option.
   explicit SimChainSource(const SimChainOptions& opt);
 
