@@ -126,6 +126,12 @@ GaitModel::GaitModel(const GaitParams& p, std::uint64_t seed)
     stop_s_ = std::max(p_.stop_s, gait_start_s_ + p_.ramp_s);
     if (!std::isnan(p_.restart_s)) restart_s_ = std::max(p_.restart_s, stop_s_ + p_.stop_ramp_s);
   }
+  auto reach_at = [&](double knee_deg) {
+    const double l1 = p_.thigh_m, l2 = p_.shank_m, k = math::kRadPerDeg * knee_deg;
+    return std::sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * std::cos(k));
+  };
+  reach_bent_ = reach_at(20);
+  reach_straight_ = reach_at(3);
   Rng rng(seed, 201);
   psi0_ = rng.uniform(-std::numbers::pi, std::numbers::pi);
   sigma_ = rng.uniform() < 0.5 ? -1.0 : 1.0;
@@ -166,7 +172,9 @@ struct GaitModel::PhaseCache {
     Phase ph{};
     StanceIk ik[2];
   };
-  static constexpr std::size_t kEntries = 8;
+  // Enough for a sample's ten rotations at the default internal rate (10
+  // kHz at 1 kHz) and its pose, for every node of a chain simulated in step.
+  static constexpr std::size_t kEntries = 16;
   std::array<Entry, kEntries> entries{};
   std::size_t next = 0;
 };
@@ -410,13 +418,10 @@ void GaitModel::stance_leg(const Phase& ph, int side, double& hip, double& knee)
   // l2 (sin(h - k), -cos(h - k)).
   const double l1 = p_.thigh_m, l2 = p_.shank_m;
   // Beyond the reach of a knee bent 20 deg the reach saturates smoothly
-  // (tanh) short of a knee bent 3 deg: the acos below is steep at a
-  // straight knee, and the foot's own hold covers the rest.
-  auto reach_at = [&](double knee_deg) {
-    const double k = math::kRadPerDeg * knee_deg;
-    return std::sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * std::cos(k));
-  };
-  const double r0 = reach_at(20), r1 = reach_at(3);
+  // (tanh) short of a knee bent 3 deg (reach_bent_, reach_straight_): the
+  // acos below is steep at a straight knee, and the foot's own hold covers
+  // the rest.
+  const double r0 = reach_bent_, r1 = reach_straight_;
   double reach = std::hypot(d[0], d[2]);
   if (reach > r0) reach = r0 + (r1 - r0) * std::tanh((reach - r0) / (r1 - r0));
   const double c = std::clamp((reach * reach - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0);

@@ -245,6 +245,8 @@ class GaitModel {
   // Seconds of full gait walked by t (the amplitude envelope's integral).
   double gait_integral(double t) const;
   double psi0_ = 0, sigma_ = 1;
+  // The hip-to-ankle reach of a leg with the knee bent 20 and 3 deg, m.
+  double reach_bent_ = 0, reach_straight_ = 0;
   Vec3 centre_ = Vec3::Zero();
 };
 
