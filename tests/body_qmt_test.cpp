@@ -137,6 +137,16 @@ class BodyQmt : public ::testing::Test {
     if (!fs::exists(kData / "full_body_walk.hdf5")) GTEST_SKIP() << "no " << kData;
   }
   static std::string file() { return (kData / "full_body_walk.hdf5").string(); }
+  // The upper-body model on the qmt arm sensors.
+  static std::string upper_body_map() {
+    return " --model " + kSource + "/config/body/upper_body.json --map " + kSource +
+           "/config/body/qmt_upper_body.map.json";
+  }
+  // The upper-body calibration: the static N-pose and the arm swing of the walk.
+  static CliResult calibrate_upper_body(const std::string& cal) {
+    return run("body calibrate " + file() + upper_body_map() +
+               " --static 0.2:2.0 --functional 56:75 -o " + cal);
+  }
   static fs::path dir_;
   static CliResult lower_, angles_;
 };
@@ -379,11 +389,9 @@ TEST_F(BodyQmt, HeadingResetFromTheCommandLine) {
 // by the sides). The standing figures hold by construction near the static
 // window; the walking ones do not.
 TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
-  const std::string map = " --model " + kSource + "/config/body/upper_body.json --map " + kSource +
-                          "/config/body/qmt_upper_body.map.json";
+  const std::string map = upper_body_map();
   const std::string cal = (dir_ / "upper_cal.json").string(), csv = (dir_ / "upper.csv").string();
-  CliResult r =
-      run("body calibrate " + file() + map + " --static 0.2:2.0 --functional 56:75 -o " + cal);
+  CliResult r = calibrate_upper_body(cal);
   ASSERT_EQ(r.status, 0) << r.output;
   std::printf("%s", r.output.c_str());
   EXPECT_NE(r.output.find("functional (elbow_r)"), std::string::npos) << r.output;
@@ -493,11 +501,9 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
 // below -10 deg on both while walking, as the automatic calibration does: no
 // sensor-to-segment frame reaches the goal on this recording.
 TEST_F(BodyQmt, HandTunedArmFramesLeaveTheElbowRangeToo) {
-  const std::string map = " --model " + kSource + "/config/body/upper_body.json --map " + kSource +
-                          "/config/body/qmt_upper_body.map.json";
+  const std::string map = upper_body_map();
   const std::string cal = (dir_ / "hand_cal.json").string(), csv = (dir_ / "hand.csv").string();
-  CliResult r =
-      run("body calibrate " + file() + map + " --static 0.2:2.0 --functional 56:75 -o " + cal);
+  CliResult r = calibrate_upper_body(cal);
   ASSERT_EQ(r.status, 0) << r.output;
   {
     auto c = mimu::body::read_body_calibration(cal);
