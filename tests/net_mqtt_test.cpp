@@ -4,15 +4,20 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
+#include <map>
+#include <mutex>
 #include <random>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include <unistd.h>
 
@@ -388,10 +393,17 @@ TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
   po.max_backlog_messages = 100;  // of the ~360 batches of the outage, the rest are lost
   StreamPublisher pub(po);
   std::unique_ptr<MqttClient> sub;
+  // The batches' sequence numbers in the order they arrive.
+  std::mutex seq_mutex;
+  std::vector<std::uint32_t> seqs;
   const auto subscribe = [&] {
     sub = std::make_unique<MqttClient>("outage-sub", broker.address());
     sub->subscribe(orientation_topic("outage"), 1,
-                   [&](const std::string&, std::span<const std::uint8_t>) { ++received; });
+                   [&](const std::string&, std::span<const std::uint8_t> payload) {
+                     ++received;
+                     std::lock_guard lock(seq_mutex);
+                     seqs.push_back(decode_batch(payload).seq);
+                   });
     std::this_thread::sleep_for(200ms);
   };
   subscribe();
@@ -428,6 +440,11 @@ TEST(MqttBroker, APublisherResumesAfterABrokerOutageAndCountsWhatItLost) {
   EXPECT_GT(pub.frames_lost(), 0u) << "a backlog past max_backlog_messages is dropped";
   EXPECT_EQ(accounted(), k - k0) << "received " << received << " messages, lost "
                                  << pub.frames_lost() << " frames of " << (k - k0);
+  // In order: what was sent after the reconnect never overtakes what the
+  // outage held back.
+  sub.reset();
+  for (std::size_t i = 1; i < seqs.size(); ++i)
+    ASSERT_GT(seqs[i], seqs[i - 1]) << "batch " << seqs[i] << " arrived after " << seqs[i - 1];
 }
 
 namespace {
@@ -594,6 +611,126 @@ TEST(MqttBroker, TlsAndPasswordABrokerRestartMidStreamIsCountedExactly) {
     ++rows;
   }
   EXPECT_EQ(rows, h.frames * 2);
+  std::filesystem::remove_all(f.dir);
+}
+
+}  // namespace net_mqtt_test
+
+namespace net_mqtt_test {
+
+namespace {
+
+// The last "frames F  lost X" of `mimu collect`'s status lines.
+std::pair<std::uint64_t, std::uint64_t> collected(const std::filesystem::path& log) {
+  std::ifstream in(log);
+  std::string line;
+  std::pair<std::uint64_t, std::uint64_t> last{0, 0};
+  while (std::getline(in, line)) {
+    const auto f = line.find(" frames "), l = line.find(" lost ");
+    if (line.rfind("collect:", 0) == 0 && f != std::string::npos && l != std::string::npos)
+      last = {std::stoull(line.substr(f + 8)), std::stoull(line.substr(l + 6))};
+  }
+  return last;
+}
+
+// The hub's own count of frames lost while the broker was away.
+std::uint64_t hub_lost_frames(const std::filesystem::path& log) {
+  std::ifstream in(log);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto at = line.find(" dropped in the hub's queue, ");
+    if (line.rfind("published ", 0) == 0 && at != std::string::npos)
+      return std::stoull(line.substr(at + 29));
+  }
+  return ~std::uint64_t{0};
+}
+
+}  // namespace
+
+// The commands a lab runs, `mimu hub --mqtt` and `mimu collect`, over TLS
+// with a password, while the broker is killed mid-stream and started again.
+// The batches the outage held back must reach the collector before anything
+// newer: a batch that overtook them once made the collector count the whole
+// backlog as lost and then merge it late, out of time order.
+TEST(MqttBroker, TheHubAndCollectCommandsOverTlsMergeInOrderAcrossABrokerRestart) {
+  const SecureFiles f = make_secure_files();
+  ASSERT_FALSE(f.dir.empty()) << "openssl or mosquitto_passwd failed";
+  LocalBrokerSecurity sec;
+  sec.password_file = f.passwd;
+  sec.ca = f.ca;
+  sec.cert = f.server_cert;
+  sec.key = f.server_key;
+  sec.require_certificate = true;
+  LocalBroker broker("/usr/sbin/mosquitto", sec);
+  const std::string addr = broker.address().to_string();
+  const std::string cred = fmt::format(
+      " --mqtt-user mimu --mqtt-password-file {} --mqtt-ca {} --mqtt-cert {} --mqtt-key {}",
+      f.password_file, f.ca, f.client_cert, f.client_key);
+  const auto csv = f.dir / "merged.csv", hub_log = f.dir / "hub.log",
+             collect_log = f.dir / "collect.log";
+  const std::string cli = MIMU_CLI_PATH;
+  std::thread collect([&] {
+    EXPECT_EQ(run_logged(cli + " collect --broker " + addr + cred + " --hub lab -o " +
+                             csv.string() + " --duration 26",
+                         collect_log),
+              0);
+  });
+  std::this_thread::sleep_for(1500ms);  // subscribed before the hub's first frame
+  std::thread hub([&] {
+    EXPECT_EQ(run_logged(cli + " hub --port 0 --nodes 2 --rate 200 --sim-loop 3 --mqtt " + addr +
+                             cred + " --hub-id lab --duration 15",
+                         hub_log),
+              0);
+  });
+  // The broker goes away once the stream has run for 4.5 s (1800 rows), for 4.5 s.
+  const auto rows = [&] {
+    std::ifstream in(csv);
+    return std::count(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>(), '\n');
+  };
+  for (int i = 0; i < 300 && rows() < 1800; ++i) std::this_thread::sleep_for(100ms);
+  ASSERT_GE(rows(), 1800) << "the stream never started";
+  broker.kill_now();
+  std::this_thread::sleep_for(4500ms);
+  broker.restart();
+  hub.join();
+  collect.join();
+
+  const std::uint64_t published = published_frames(hub_log), hub_lost = hub_lost_frames(hub_log);
+  const auto [frames, lost] = collected(collect_log);
+  ASSERT_GT(published, 1000u) << hub_log;
+  ASSERT_NE(hub_lost, ~std::uint64_t{0}) << hub_log;
+  // Each node's ticks once each and rising, the rows' times never falling.
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  long long last_t = std::numeric_limits<long long>::min();
+  std::map<int, long long> last_tick;
+  std::uint64_t n_rows = 0, first_tick = 1;
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::string t, hub_id, tick, node;
+    std::getline(ss, t, ',');
+    std::getline(ss, hub_id, ',');
+    std::getline(ss, tick, ',');
+    std::getline(ss, node, ',');
+    const long long tk = std::stoll(tick);
+    const int nd = std::stoi(node);
+    ASSERT_GE(std::stoll(t), last_t) << "row " << n_rows << ": time went back";
+    last_t = std::stoll(t);
+    if (last_tick.count(nd) != 0) ASSERT_GT(tk, last_tick[nd]) << "node " << nd;
+    if (n_rows == 0) first_tick = static_cast<std::uint64_t>(tk);
+    last_tick[nd] = tk;
+    ++n_rows;
+  }
+  EXPECT_EQ(first_tick, 0u) << "the collector missed the stream's start";
+  EXPECT_EQ(n_rows, 2 * frames);
+  // Every tick the hub wrote is merged or counted lost, once: the collector's
+  // count of missing ticks is at least the hub's own (more only if the broker
+  // came back to the hub before the collector had subscribed again).
+  EXPECT_EQ(frames + lost, published + hub_lost)
+      << "merged " << frames << ", counted lost " << lost << "; the hub published " << published
+      << " and lost " << hub_lost;
+  EXPECT_GE(lost, hub_lost);
   std::filesystem::remove_all(f.dir);
 }
 

@@ -229,6 +229,7 @@ void MqttClient::on_connect(mosquitto* m, void* self, int rc) {
   std::lock_guard lock(c->mutex_);
   c->connect_rc_ = rc;
   c->connected_ = rc == 0;
+  if (rc == 0) ++c->connects_;
   if (rc == 0)
     for (const auto& [pattern, qos] : c->subscriptions_)
       mosquitto_subscribe(m, nullptr, pattern.c_str(), qos);
@@ -324,6 +325,16 @@ std::uint64_t MqttClient::published() const {
 std::uint64_t MqttClient::acknowledged() const {
   std::lock_guard lock(mutex_);
   return acknowledged_;
+}
+
+bool MqttClient::connected() const {
+  std::lock_guard lock(mutex_);
+  return connected_;
+}
+
+std::uint64_t MqttClient::connects() const {
+  std::lock_guard lock(mutex_);
+  return connects_;
 }
 
 LocalBroker::LocalBroker(const std::string& executable, const LocalBrokerSecurity& security) {

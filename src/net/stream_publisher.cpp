@@ -2,6 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <chrono>
+
 #include <nlohmann/json.hpp>
 
 namespace mimu::net {
@@ -37,6 +40,7 @@ StreamPublisher::StreamPublisher(PublisherOptions options) : opt_(std::move(opti
   const std::string text = info.dump();
   client_->publish(info_topic(opt_.hub_id),
                    {reinterpret_cast<const std::uint8_t*>(text.data()), text.size()}, 1, true);
+  seen_connects_ = client_->connects();
 }
 
 void StreamPublisher::publish(const StreamFrame& frame, float rate_hz) {
@@ -52,27 +56,58 @@ void StreamPublisher::publish(const StreamFrame& frame, float rate_hz) {
 void StreamPublisher::flush() {
   if (batch_.frames.empty()) return;
   batch_.seq = seq_++;
-  const auto bytes = encode_batch(batch_);
+  std::vector<std::uint8_t> bytes = encode_batch(batch_);
+  const std::size_t frames = batch_.frames.size();
+  batch_.frames.clear();
   // The broker may be away (libmosquitto reconnects in the background with
-  // back-off): a batch that cannot be sent or kept is lost and counted; the
-  // next one is tried anew.
-  const bool backlog_full =
-      opt_.qos > 0 && client_->published() - client_->acknowledged() >= opt_.max_backlog_messages;
-  if (backlog_full) {
-    lost_ += batch_.frames.size();
+  // back-off). After a reconnect libmosquitto resends what the broker never
+  // acknowledged, and a batch handed to it while that resend is under way
+  // can reach the broker first: a collector would see the newest frames,
+  // count the resent ones as a gap and merge them late. So from a disconnect
+  // (or a reconnect seen) until the client has caught up, batches wait here
+  // in order. A batch that can be neither sent nor kept is lost and counted.
+  const bool holding = opt_.qos > 0 && (!held_.empty() || !client_->connected() ||
+                                        client_->connects() != seen_connects_);
+  const std::uint64_t unacknowledged = client_->published() - client_->acknowledged();
+  if (opt_.qos > 0 && unacknowledged + held_.size() >= opt_.max_backlog_messages) {
+    lost_ += frames;
+  } else if (holding) {
+    held_.emplace_back(std::move(bytes), frames);
   } else {
     try {
       client_->publish(orientation_topic(opt_.hub_id), bytes, opt_.qos);
     } catch (const MqttError&) {
-      lost_ += batch_.frames.size();
+      lost_ += frames;
     }
   }
-  batch_.frames.clear();
+  if (holding) release_held();
+}
+
+void StreamPublisher::release_held() {
+  if (!client_->connected() || client_->published() != client_->acknowledged()) return;
+  seen_connects_ = client_->connects();
+  while (!held_.empty()) {
+    try {
+      client_->publish(orientation_topic(opt_.hub_id), held_.front().first, opt_.qos);
+    } catch (const MqttError&) {
+      lost_ += held_.front().second;
+    }
+    held_.pop_front();
+  }
 }
 
 bool StreamPublisher::wait_acknowledged(std::chrono::milliseconds timeout) {
   flush();
-  return client_->wait_acknowledged(timeout);
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!held_.empty() || client_->connects() != seen_connects_) {
+    release_held();
+    if (held_.empty() && client_->connects() == seen_connects_) break;
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    (void)client_->wait_acknowledged(std::chrono::milliseconds(10));
+  }
+  const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+      deadline - std::chrono::steady_clock::now());
+  return client_->wait_acknowledged(std::max(left, std::chrono::milliseconds(0)));
 }
 
 }  // namespace mimu::net

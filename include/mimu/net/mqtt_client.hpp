@@ -71,6 +71,10 @@ class MqttClient {
 
   std::uint64_t published() const;
   std::uint64_t acknowledged() const;
+  /// Whether the client is connected now, and how many times it has
+  /// connected (1 after the first connect; each reconnect adds one).
+  bool connected() const;
+  std::uint64_t connects() const;
   const BrokerAddress& broker() const { return broker_; }
 
  private:
@@ -97,7 +101,7 @@ class MqttClient {
   // joins the network thread that may itself be publishing.
   std::mutex restart_mutex_;
   int connect_rc_ = -1;
-  std::uint64_t published_ = 0, acknowledged_ = 0;
+  std::uint64_t published_ = 0, acknowledged_ = 0, connects_ = 0;
   std::vector<std::pair<std::string, int>> subscriptions_;
   std::vector<MessageHandler> handlers_;  // parallel to subscriptions_
 };

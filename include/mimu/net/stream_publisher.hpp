@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <string>
 #include <vector>
@@ -50,11 +51,19 @@ class StreamPublisher {
 
  private:
   PublisherOptions opt_;
+  // Hands the held batches to the client, oldest first, once it is
+  // connected and has caught up with what it resends after a reconnect.
+  void release_held();
+
   std::unique_ptr<MqttClient> client_;
   StreamBatch batch_;
   std::uint32_t seq_ = 0;
   std::uint64_t frames_ = 0;
   std::uint64_t lost_ = 0;
+  // Batches encoded while the client was away or catching up, in order, with
+  // their frame counts; and the connection count last seen.
+  std::deque<std::pair<std::vector<std::uint8_t>, std::size_t>> held_;
+  std::uint64_t seen_connects_ = 0;
 };
 
 }  // namespace mimu::net
