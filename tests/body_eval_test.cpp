@@ -263,6 +263,28 @@ TEST(BodyEval, TheRunningFootIsTrackedOnTheCircleFromItsStances) {
   }
 }
 
+// Through the whole chain (9D, static + functional calibration) on a
+// straight run: the feet take the shanks' knee axes through the N-pose, not
+// their own principal rate axes, which running turns about the long axis by
+// 7 deg (the foot also inverts and rotates), so a foot's mounting is as good
+// as its shank's and the foot segment meets the 5 deg goal.
+TEST(BodyEval, TheRunningFeetThroughTheChainTakeTheShanksAxes) {
+  const auto s = walking_session(1, 10, [](mimu::body::SimSessionOptions& o) {
+    o.scenario = "running";
+    o.path_radius_m = 1000;
+  });
+  const auto ev = mimu::body::evaluate_session(s, true);
+  for (std::size_t i = 0; i < s.model.segments.size(); ++i) {
+    if (s.model.segments[i].joint_type != mimu::body::JointType::kAnkle) continue;
+    const auto shank = static_cast<std::size_t>(s.model.segments[i].parent);
+    std::printf("running, straight: %-8s segment RMSE %.2f deg, mount error %.2f deg (%s %.2f)\n",
+                s.model.segments[i].name.c_str(), ev.segment_error_deg[i], ev.mount_error_deg[i],
+                s.model.segments[shank].name.c_str(), ev.mount_error_deg[shank]);
+    EXPECT_LE(ev.segment_error_deg[i], 5.0) << s.model.segments[i].name;
+    EXPECT_LE(ev.mount_error_deg[i], ev.mount_error_deg[shank] + 1.0) << s.model.segments[i].name;
+  }
+}
+
 }  // namespace
 
 }  // namespace body_eval_test

@@ -536,6 +536,14 @@ void calibrate_functional(const BodyModel& model, const std::vector<const NodeSe
     for (const auto& [i, j] : parts) {
       SegmentCalibration& sc = cal.segments[i];
       if (z_axis[i].norm() > 0) continue;  // a knee's shank axis beats the ankle's
+      // With a shared heading the foot takes the shank's knee axis through
+      // the N-pose (below), where the two frames are parallel: the knee is a
+      // clean hinge, while the foot's own principal rate axis in gait mixes
+      // in its inversion and rotation, in running 7 deg about its long axis
+      // on the simulator (the true rates' principal axis is as far off).
+      if (opt.common_heading && seg.joint_type == JointType::kAnkle && i == ci &&
+          z_axis[pi].norm() > 0)
+        continue;
       const Mat3 r = math::rotation_matrix<double>(sc.q_segment_in_sensor);
       const double angle = std::acos(std::min(1.0, std::abs(j.dot(r.col(1))))) * math::kDegPerRad;
       if (angle < opt.min_axis_angle_deg)
