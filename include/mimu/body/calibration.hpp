@@ -22,8 +22,10 @@
 // phase, CalibrationOptions::lowpass_hz): the straps and soft tissue vibrate
 // about the segments' long axes at 8-20 Hz with several times the flexion
 // rate, which would otherwise pull the axis onto the long axis. The knee's
-// axis gives z of thigh and shank, the ankle's the foot's, the elbow's the
-// upper arm's and forearm's. The two signs are made to agree by the axis'
+// axis gives z of thigh and shank, the ankle's the foot's (with a shared
+// heading the foot takes the shank's knee axis through the N-pose instead:
+// the running foot's principal rate axis mixes in its inversion), the
+// elbow's the upper arm's and forearm's. The two signs are made to agree by the axis'
 // elevation above the horizontal, the same line seen from both segments;
 // the absolute sign from node_axes, else from the joint flexing one way
 // (mean flexion over the window positive). Checks: the axis at least
