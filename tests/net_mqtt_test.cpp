@@ -717,7 +717,9 @@ TEST(MqttBroker, TheHubAndCollectCommandsOverTlsMergeInOrderAcrossABrokerRestart
     const int nd = std::stoi(node);
     ASSERT_GE(std::stoll(t), last_t) << "row " << n_rows << ": time went back";
     last_t = std::stoll(t);
-    if (last_tick.count(nd) != 0) ASSERT_GT(tk, last_tick[nd]) << "node " << nd;
+    if (last_tick.count(nd) != 0) {
+      ASSERT_GT(tk, last_tick[nd]) << "node " << nd;
+    }
     if (n_rows == 0) first_tick = static_cast<std::uint64_t>(tk);
     last_tick[nd] = tk;
     ++n_rows;
