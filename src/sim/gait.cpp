@@ -203,7 +203,7 @@ GaitModel::Phase GaitModel::phase(double t, int seg) const {
     for (int side = 0; side < 2; ++side)
       if (legs[side]) leg_phase(t, ph, side, ik[side]);
     for (int side = 0; side < 2; ++side)
-      if (feet[side]) foot_phase(t, ph, side, ik[side]);
+      if (feet[side]) foot_phase(ph, side, ik[side]);
     return ph;
   }
   PhaseCache& c = thread_cache();
@@ -225,14 +225,14 @@ GaitModel::Phase GaitModel::phase(double t, int seg) const {
       e->leg[side] = true;
     }
     if (feet[side] && !e->foot[side]) {
-      foot_phase(t, e->ph, side, e->ik[side]);
+      foot_phase(e->ph, side, e->ik[side]);
       e->foot[side] = true;
     }
   }
   return e->ph;
 }
 
-void GaitModel::foot_phase(double t, Phase& ph, int side, const StanceIk& ik) const {
+void GaitModel::foot_phase(Phase& ph, int side, const StanceIk& ik) const {
   const double phi = ph.phi + 0.5 * side;
   const Val c = ankle_dorsiflexion(p_.kind, phi);
   const Timed curve{ph.e * c.v, ph.de * c.v + ph.e * c.d * ph.dphi};
@@ -245,23 +245,14 @@ void GaitModel::foot_phase(double t, Phase& ph, int side, const StanceIk& ik) co
   // (heading and pitch from the ground, no roll) under the shank, blended
   // by the stance hold so that it joins the curve in the swing; rates by
   // central difference, as the stance leg's, at the same neighbouring
-  // times, whose inverse kinematics leg_phase kept.
+  // times, whose inverse kinematics leg_phase kept: its stance hold is this
+  // one (the base phase's alone), so the leg kept them whenever b > 0.
   constexpr double dt = kDiffS;
-  StanceIk own;
-  const StanceIk* k = &ik;
-  if (!ik.valid) {
-    // Not kept (the leg's own stance hold was zero): computed here.
-    for (int j = 0; j < 4; ++j) {
-      own.at[j] = base_phase(t + neighbour_dt(j));
-      stance_leg(own.at[j], side, own.hip[j], own.knee[j]);
-    }
-    k = &own;
-  }
   Vec3 at[4];
   for (int j = 0; j < 4; ++j) {
-    Phase pj = k->at[j];
+    Phase pj = ik.at[j];
     double hip = 0, knee = 0;
-    stance_leg_angles(pj, side, k->hip[j], k->knee[j], hip, knee);
+    stance_leg_angles(pj, side, ik.hip[j], ik.knee[j], hip, knee);
     pj.hip_flex[side] = {hip, 0};
     pj.knee_flex[side] = {knee, 0};
     at[j] = planted_ankle(pj, side);
@@ -310,7 +301,6 @@ void GaitModel::stance_leg_angles(const Phase& ph, int side, double ik_hip, doub
 }
 
 void GaitModel::leg_phase(double t, Phase& ph, int side, StanceIk& ik) const {
-  ik.valid = false;
   const double phi = ph.phi + 0.5 * side;
   auto timed = [&](const Val& c) { return Timed{ph.e * c.v, ph.de * c.v + ph.e * c.d * ph.dphi}; };
   const Timed hip = timed(hip_flexion(p_.kind, phi)), kn = timed(knee_flexion(p_.kind, phi));
@@ -329,7 +319,6 @@ void GaitModel::leg_phase(double t, Phase& ph, int side, StanceIk& ik) const {
     ik.at[j] = base_phase(t + neighbour_dt(j));
     stance_leg(ik.at[j], side, ik.hip[j], ik.knee[j]);
   }
-  ik.valid = true;
   const Timed ih{hip0, five_point(ik.hip[0], ik.hip[1], ik.hip[2], ik.hip[3], dt)},
       ikn{knee0, five_point(ik.knee[0], ik.knee[1], ik.knee[2], ik.knee[3], dt)};
   auto blend = [&](const Timed& n, const Timed& k) {

@@ -150,6 +150,10 @@ const NodeStream::Sample& NodeStream::next() {
   return out;
 }
 
+std::size_t sample_count(const Scenario& sc, const SimOptions& opt) {
+  return static_cast<std::size_t>(std::floor(sc.duration_s * opt.rate_hz + 1e-9));
+}
+
 NodeOutput simulate_node(const Scenario& sc, std::size_t index, const SimOptions& opt,
                          const Progress& progress) {
   NodeStream stream(sc, index, opt);
@@ -162,7 +166,7 @@ NodeOutput simulate_node(const Scenario& sc, std::size_t index, const SimOptions
   out.calibration = stream.calibration();
   const double mag_rate = std::min(opt.mag_rate_hz, opt.rate_hz);
 
-  const auto n = static_cast<std::size_t>(std::floor(sc.duration_s * opt.rate_hz + 1e-9));
+  const std::size_t n = sample_count(sc, opt);
   if (n == 0) throw std::invalid_argument("simulate_node: duration gives no sample");
   NodeOutput& rec = out;
   out.scenario = sc.name;

@@ -176,7 +176,6 @@ class GaitModel {
   // its rates' five-point difference (the base phase there, and hip and
   // knee flexion, deg): the foot's own rates difference at the same times.
   struct StanceIk {
-    bool valid = false;
     Phase at[4];
     double hip[4], knee[4];
   };
@@ -222,9 +221,10 @@ class GaitModel {
   // The ankle angles (deg) that plant foot `side` under its shank at ph.
   Vec3 planted_ankle(const Phase& ph, int side) const;
   // Leg `side`'s hip and knee into ph (its base phase at t), keeping the
-  // stance leg's inverse kinematics in ik; then its ankle, from ik.
+  // stance leg's inverse kinematics in ik while it stands; then its ankle,
+  // from ik (leg_phase first).
   void leg_phase(double t, Phase& ph, int side, StanceIk& ik) const;
-  void foot_phase(double t, Phase& ph, int side, const StanceIk& ik) const;
+  void foot_phase(Phase& ph, int side, const StanceIk& ik) const;
   // One leg's hip and knee values alone, from the inverse kinematics' values.
   void stance_leg_angles(const Phase& ph, int side, double ik_hip, double ik_knee, double& hip,
                          double& knee) const;

@@ -124,6 +124,10 @@ class NodeStream {
   Sample s_;
 };
 
+/// The samples a node of the scenario gives at opt.rate_hz over its duration
+/// (those simulate_node returns and a NodeStream gives in order).
+std::size_t sample_count(const Scenario& sc, const SimOptions& opt);
+
 /// Simulates node `index` of the scenario. Deterministic in (scenario,
 /// options, index): each node and sensor draws from its own seeded stream.
 NodeOutput simulate_node(const Scenario& sc, std::size_t index, const SimOptions& opt,

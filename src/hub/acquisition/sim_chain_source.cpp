@@ -43,7 +43,7 @@ SimChainSource::SimChainSource(const SimChainOptions& opt) : seed_(opt.seed), ra
   // sim::simulate_node gives, node by node): they ask the one gait model for
   // the same times, whose phase (each standing leg's inverse kinematics,
   // most of the work) it then computes once for all of them.
-  const auto n = static_cast<std::size_t>(std::floor(sc.duration_s * so.rate_hz + 1e-9));
+  const std::size_t n = sim::sample_count(sc, so);
   if (n == 0) throw std::invalid_argument("sim chain: the loop gives no sample");
   std::vector<std::unique_ptr<sim::NodeStream>> streams;
   for (std::size_t i = 0; i < sc.nodes.size(); ++i) {
