@@ -117,6 +117,18 @@ std::vector<double> swing_peaks(const Csv& c, const std::string& ch, double a, d
   return peaks;
 }
 
+// qmt_hand_tuned.json's segments, by qmt's names.
+nlohmann::json hand_tuned_segments() {
+  std::ifstream in(kData / "qmt_hand_tuned.json");
+  return nlohmann::json::parse(in).at("segments");
+}
+
+// The upper-body model's segments by qmt's names for them.
+const std::map<std::string, std::string> kQmtUpperBodyNames = {
+    {"thorax", "upper_back"},       {"head", "head"},         {"upper_arm_r", "upper_arm_right"},
+    {"forearm_r", "forearm_right"}, {"hand_r", "hand_right"}, {"upper_arm_l", "upper_arm_left"},
+    {"forearm_l", "forearm_left"},  {"hand_l", "hand_left"}};
+
 class BodyQmt : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -170,8 +182,7 @@ TEST_F(BodyQmt, CalibratesIn6DFromTheMultiNodeFile) {
 TEST_F(BodyQmt, SegmentFramesAgreeWithQmtsHandTunedOnes) {
   ASSERT_EQ(lower_.status, 0) << lower_.output;
   const auto cal = mimu::body::read_body_calibration((dir_ / "lower.json").string());
-  std::ifstream in(kData / "qmt_hand_tuned.json");
-  const auto ref = nlohmann::json::parse(in).at("segments");
+  const auto ref = hand_tuned_segments();
   const std::map<std::string, std::string> names = {
       {"pelvis", "hip"},        {"thigh_r", "upper_leg_right"}, {"shank_r", "lower_leg_right"},
       {"foot_r", "foot_right"}, {"thigh_l", "upper_leg_left"},  {"shank_l", "lower_leg_left"},
@@ -402,15 +413,9 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
     // forearm x is the sensor's face normal, here the flexion axis from the
     // elbow's movement is z).
     const auto c = mimu::body::read_body_calibration(cal);
-    std::ifstream in(kData / "qmt_hand_tuned.json");
-    const auto ref = nlohmann::json::parse(in).at("segments");
-    const std::map<std::string, std::string> names = {
-        {"thorax", "upper_back"},           {"head", "head"},
-        {"upper_arm_r", "upper_arm_right"}, {"forearm_r", "forearm_right"},
-        {"hand_r", "hand_right"},           {"upper_arm_l", "upper_arm_left"},
-        {"forearm_l", "forearm_left"},      {"hand_l", "hand_left"}};
+    const auto ref = hand_tuned_segments();
     for (const auto& s : c.segments) {
-      const auto& q = ref.at(names.at(s.segment)).at("q_segment2sensor");
+      const auto& q = ref.at(kQmtUpperBodyNames.at(s.segment)).at("q_segment2sensor");
       const mimu::math::Quat<double> qr(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
                                         q[3].get<double>());
       std::printf("%-12s %5.1f deg from qmt_hand_tuned.json\n", s.segment.c_str(),
@@ -507,15 +512,9 @@ TEST_F(BodyQmt, HandTunedArmFramesLeaveTheElbowRangeToo) {
   ASSERT_EQ(r.status, 0) << r.output;
   {
     auto c = mimu::body::read_body_calibration(cal);
-    std::ifstream in(kData / "qmt_hand_tuned.json");
-    const auto ref = nlohmann::json::parse(in).at("segments");
-    const std::map<std::string, std::string> names = {
-        {"thorax", "upper_back"},           {"head", "head"},
-        {"upper_arm_r", "upper_arm_right"}, {"forearm_r", "forearm_right"},
-        {"hand_r", "hand_right"},           {"upper_arm_l", "upper_arm_left"},
-        {"forearm_l", "forearm_left"},      {"hand_l", "hand_left"}};
+    const auto ref = hand_tuned_segments();
     for (auto& s : c.segments) {
-      const auto& seg = ref.at(names.at(s.segment));
+      const auto& seg = ref.at(kQmtUpperBodyNames.at(s.segment));
       const auto& q = seg.at("q_segment2sensor");
       s.q_segment_in_sensor = mimu::math::Quat<double>(q[0].get<double>(), q[1].get<double>(),
                                                        q[2].get<double>(), q[3].get<double>())

@@ -489,6 +489,18 @@ SecureFiles make_secure_files() {
   return f;
 }
 
+// A broker on those files: the password file, and a TLS listener that
+// requires a client certificate signed by the test's authority.
+LocalBrokerSecurity broker_security(const SecureFiles& f) {
+  LocalBrokerSecurity sec;
+  sec.password_file = f.passwd;
+  sec.ca = f.ca;
+  sec.cert = f.server_cert;
+  sec.key = f.server_key;
+  sec.require_certificate = true;
+  return sec;
+}
+
 }  // namespace
 
 // A broker with a password file and a TLS listener that requires client
@@ -500,13 +512,7 @@ SecureFiles make_secure_files() {
 TEST(MqttBroker, TlsAndPasswordABrokerRestartMidStreamIsCountedExactly) {
   const SecureFiles f = make_secure_files();
   ASSERT_FALSE(f.dir.empty()) << "openssl or mosquitto_passwd failed";
-  LocalBrokerSecurity sec;
-  sec.password_file = f.passwd;
-  sec.ca = f.ca;
-  sec.cert = f.server_cert;
-  sec.key = f.server_key;
-  sec.require_certificate = true;
-  LocalBroker broker("/usr/sbin/mosquitto", sec);
+  LocalBroker broker("/usr/sbin/mosquitto", broker_security(f));
   BrokerAddress good = broker.address();
   add_credentials(good, "mimu", f.password_file, f.ca, f.client_cert, f.client_key);
   EXPECT_EQ(good.password, "c0rrect horse");
@@ -655,13 +661,7 @@ std::uint64_t hub_lost_frames(const std::filesystem::path& log) {
 TEST(MqttBroker, TheHubAndCollectCommandsOverTlsMergeInOrderAcrossABrokerRestart) {
   const SecureFiles f = make_secure_files();
   ASSERT_FALSE(f.dir.empty()) << "openssl or mosquitto_passwd failed";
-  LocalBrokerSecurity sec;
-  sec.password_file = f.passwd;
-  sec.ca = f.ca;
-  sec.cert = f.server_cert;
-  sec.key = f.server_key;
-  sec.require_certificate = true;
-  LocalBroker broker("/usr/sbin/mosquitto", sec);
+  LocalBroker broker("/usr/sbin/mosquitto", broker_security(f));
   const std::string addr = broker.address().to_string();
   const std::string cred = fmt::format(
       " --mqtt-user mimu --mqtt-password-file {} --mqtt-ca {} --mqtt-cert {} --mqtt-key {}",
