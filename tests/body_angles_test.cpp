@@ -4,12 +4,15 @@
 // corrections of the arm (joint_heading.hpp) on synthetic arm movements.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
 #include "mimu/body/joint_angles.hpp"
 #include "mimu/body/joint_heading.hpp"
+#include "mimu/body/range_of_motion.hpp"
 #include "mimu/body/sim_eval.hpp"
+#include "mimu/body/skeleton.hpp"
 #include "mimu/sim/gait.hpp"
 
 namespace body_angles_test {
@@ -225,6 +228,51 @@ TEST(BodyAngles, ShoulderSwingTurnedIntoTheSagittalPlane) {
       EXPECT_NEAR(std::abs(rep.final_deg[j]), err, 1.0);
     }
   EXPECT_TRUE(reported);
+}
+
+// The range-of-motion check on a two-segment arm: an elbow bent to 190 deg
+// for 0.5 s and hyperextended by 30 deg for 0.1 s is named once, with both
+// spells, the first one's time and the extreme value; the same arm within
+// 0..150 deg is not named; the shoulder and the carrying angle are not
+// checked.
+TEST(BodyRangeOfMotion, NamesTheSpellsOutsideTheHumanRange) {
+  const auto model =
+      mimu::body::parse_body_model(nlohmann::json::parse(R"({"name": "arm", "segments": [
+        {"name": "upper_arm_r", "node": "a", "offset_m": [0, 0, 0]},
+        {"name": "forearm_r", "parent": "upper_arm_r", "joint": "elbow_r", "joint_type": "elbow",
+         "side": "right", "offset_m": [0, -0.3, 0], "node": "b"}]})"),
+                                   "arm");
+  mimu::body::JointAngleTable t;
+  t.channels = {"elbow_r.flexion", "elbow_r.carrying_angle", "elbow_r.pronation"};
+  t.values.assign(3, {});
+  for (int k = 0; k < 1000; ++k) {  // 100 Hz, 10 s
+    t.time_s.push_back(k * 0.01);
+    double flexion = 60;
+    if (k >= 200 && k < 250) flexion = k < 220 ? 175 : 190;
+    if (k >= 600 && k < 610) flexion = -30;
+    t.values[0].push_back(flexion);
+    t.values[1].push_back(40);
+    t.values[2].push_back(0);
+  }
+  const auto v = mimu::body::check_range_of_motion(model, t);
+  ASSERT_EQ(v.size(), 1u);
+  EXPECT_EQ(v[0].channel, "elbow_r.flexion");
+  EXPECT_EQ(v[0].spells, 2u);
+  EXPECT_NEAR(v[0].seconds, 0.6, 1e-9);
+  EXPECT_DOUBLE_EQ(v[0].first_from_s, t.time_s[200]);
+  EXPECT_DOUBLE_EQ(v[0].first_to_s, t.time_s[249]);
+  EXPECT_DOUBLE_EQ(v[0].extreme_deg, 190);
+  EXPECT_DOUBLE_EQ(v[0].extreme_time_s, t.time_s[220]);
+  EXPECT_DOUBLE_EQ(v[0].range.max_deg, 155 + mimu::body::kRangeOfMotionMarginDeg);
+  const std::string text = mimu::body::describe(v[0]);
+  EXPECT_NE(text.find("elbow_r.flexion"), std::string::npos) << text;
+  EXPECT_NE(text.find("2 spells"), std::string::npos) << text;
+  EXPECT_NE(text.find("190.0 deg at 2.20 s"), std::string::npos) << text;
+
+  for (auto& x : t.values[0]) x = std::clamp(x, 0.0, 150.0);
+  EXPECT_TRUE(mimu::body::check_range_of_motion(model, t).empty());
+  EXPECT_FALSE(mimu::body::plausible_range(JointType::kShoulder, 0).has_value());
+  EXPECT_FALSE(mimu::body::plausible_range(JointType::kElbow, 1).has_value());
 }
 
 }  // namespace

@@ -217,6 +217,8 @@ TEST_F(BodyQmt, KneesArePhysiological) {
     const double rot = share_within(c, k + ".internal_rotation", 20, kWalking);
     EXPECT_GE(add, 0.95) << k;
     EXPECT_GE(rot, 0.95) << k;
+    // The range-of-motion check names nothing of the knees' flexion.
+    EXPECT_EQ(angles_.output.find(k + ".flexion is outside"), std::string::npos) << angles_.output;
     std::printf(
         "%s: flexion %.1f..%.1f deg, sitting %.1f deg; walking within +-20 deg: adduction "
         "%.1f %%, rotation %.1f %%\n",
@@ -427,6 +429,21 @@ TEST_F(BodyQmt, UpperBodyOnTheArmSensors) {
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("joint heading correction shoulder_l"), std::string::npos) << r.output;
   std::printf("%s", r.output.c_str());
+  // The right elbow's 186 deg while sitting down (5.5-8 s, where the arm's
+  // sensors break the elbow's 2-DoF constraint by 13 deg RMS whatever the
+  // calibration) is named with its time, not written out silently; the left
+  // elbow stays within its range.
+  {
+    const auto w = r.output.find("warning: elbow_r.flexion is outside its plausible range");
+    ASSERT_NE(w, std::string::npos) << r.output;
+    double from = 0, to = 0;
+    const auto first = r.output.find("(the first ", w);
+    ASSERT_NE(first, std::string::npos) << r.output;
+    ASSERT_EQ(std::sscanf(r.output.c_str() + first, "(the first %lf-%lf s", &from, &to), 2);
+    EXPECT_GE(from, 5.0);
+    EXPECT_LE(to, 8.5);
+    EXPECT_EQ(r.output.find("elbow_l.flexion is outside"), std::string::npos) << r.output;
+  }
   const Csv c = read_csv(csv);
   const std::vector<std::pair<double, double>> standing = {{0.2, 4.0}};
   for (const char* side : {"r", "l"}) {

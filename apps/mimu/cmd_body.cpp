@@ -11,6 +11,7 @@
 #include "commands.hpp"
 #include "mimu/body/bvh.hpp"
 #include "mimu/body/joint_heading.hpp"
+#include "mimu/body/range_of_motion.hpp"
 #include "mimu/body/recording_store.hpp"
 #include "mimu/body/session_files.hpp"
 #include "mimu/body/sim_eval.hpp"
@@ -127,6 +128,13 @@ body::SegmentOrientationTable session_segments(const SessionArgs& a, const Sessi
   return seg;
 }
 
+// Every joint channel outside the human range of motion, named on stderr:
+// the file is still written, since the rest of it holds.
+void warn_implausible_angles(const body::BodyModel& model, const body::JointAngleTable& angles) {
+  for (const auto& v : body::check_range_of_motion(model, angles))
+    fmt::print(stderr, "warning: {}\n", body::describe(v));
+}
+
 void run_calibrate(const SessionArgs& a) {
   const Session s = load_session(a);
   const auto nodes = body::match_nodes(s.model, s.nodes);
@@ -161,6 +169,7 @@ void run_angles(const SessionArgs& a) {
   const auto seg = session_segments(a, s, cal);
   const auto table = body::joint_angle_table(s.model, seg);
   body::write_joint_angles_csv(a.output, table);
+  warn_implausible_angles(s.model, table);
   fmt::print("{}: {} channels x {} samples\n", a.output, table.channels.size(),
              table.time_s.size());
 }
@@ -170,6 +179,7 @@ void run_bvh(const SessionArgs& a) {
   const auto cal = session_calibration(a, s);
   const auto seg = session_segments(a, s, cal);
   body::write_bvh(a.output, s.model, seg, a.decimate);
+  warn_implausible_angles(s.model, body::joint_angle_table(s.model, seg));
   fmt::print("{}: {} joints, {} frames at {:g} Hz\n", a.output, s.model.segments.size(),
              (seg.size() + static_cast<std::size_t>(a.decimate) - 1) /
                  static_cast<std::size_t>(a.decimate),
@@ -189,6 +199,7 @@ void run_sto(const SessionArgs& a) {
   t.names = seg.names;
   t.quats = seg.quats;
   io::write_opensense_sto(a.output, t);
+  warn_implausible_angles(s.model, body::joint_angle_table(s.model, seg));
   fmt::print("{}: {} segments ({}), {} rows at {:g} Hz\n", a.output, t.names.size(),
              fmt::join(t.names, ", "), t.time_s.size(), t.rate_hz);
 }
