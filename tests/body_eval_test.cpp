@@ -263,6 +263,36 @@ TEST(BodyEval, TheRunningFootIsTrackedOnTheCircleFromItsStances) {
   }
 }
 
+// The whole chain levelled from the feet's stances (stance_tilt.hpp, the
+// default of evaluate_session) on the default 8 m circle: without it every
+// segment leans towards the centre by about 5.5 deg (the centripetal
+// acceleration in each filter's low-passed specific force), feet included;
+// with it the feet come within the 5 deg goal, and because every segment of
+// the chain turns by the same earth-frame rotation, no joint angle changes.
+TEST(BodyEval, TheRunningChainIsLevelledOnTheCircleFromTheFeetsStances) {
+  const auto s = running_session(12, [](mimu::body::SimSessionOptions&) {});
+  const auto with = mimu::body::evaluate_session(s, true);
+  const auto without = mimu::body::evaluate_session(s, true, mimu::body::kDefaultAxialLowpassHz,
+                                                    mimu::body::StanceTiltMode::kOff);
+  for (std::size_t i = 0; i < s.model.segments.size(); ++i) {
+    const auto& seg = s.model.segments[i];
+    std::printf("running, 8 m circle: %-8s segment RMSE %.2f deg (%.2f without the stance tilt)\n",
+                seg.name.c_str(), with.segment_error_deg[i], without.segment_error_deg[i]);
+    if (seg.parent >= 0 && seg.joint_type == mimu::body::JointType::kAnkle) {
+      EXPECT_LE(with.segment_error_deg[i], 5.0) << seg.name;
+      EXPECT_LT(with.segment_error_deg[i], without.segment_error_deg[i] - 1.0) << seg.name;
+    }
+  }
+  ASSERT_EQ(with.errors.size(), without.errors.size());
+  for (std::size_t c = 0; c < with.errors.size(); ++c) {
+    const auto& e = with.errors[c];
+    if (e.channel.rfind("ankle", 0) == 0)
+      std::printf("running, 8 m circle: %-26s RMSE %.2f deg (%.2f without)\n", e.channel.c_str(),
+                  e.rmse_deg, without.errors[c].rmse_deg);
+    EXPECT_NEAR(e.rmse_deg, without.errors[c].rmse_deg, 0.01) << e.channel;
+  }
+}
+
 // Through the whole chain (9D, static + functional calibration) on a
 // straight run: the feet take the shanks' knee axes through the N-pose, not
 // their own principal rate axes, which running turns about the long axis by

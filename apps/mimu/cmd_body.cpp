@@ -14,6 +14,7 @@
 #include "mimu/body/recording_store.hpp"
 #include "mimu/body/session_files.hpp"
 #include "mimu/body/sim_eval.hpp"
+#include "mimu/body/stance_tilt.hpp"
 #include "mimu/io/opensense.hpp"
 #include "mimu/plot/plot.hpp"
 
@@ -45,12 +46,14 @@ struct SessionArgs {
   std::string input, output, model = default_model(), calibration, filter = "robust";
   std::string static_window = "0.5:2.8", functional_window, map, heading_reset;
   std::string joint_heading = "auto";
+  std::string stance_tilt = "auto";
   bool store = false, no_mag = false, foot_stance = false;
   int decimate = 1;
   double axis_cutoff_hz = body::CalibrationOptions{}.lowpass_hz;
   double free_joint_tau_s = body::JointHeadingOptions{}.free_joint_time_constant_s;
   double arm_swing_tau_s = body::JointHeadingOptions{}.arm_swing_time_constant_s;
   double axial_lowpass_hz = body::kDefaultAxialLowpassHz;
+  double stance_tilt_tau_s = body::StanceTiltOptions{}.time_constant_s;
 };
 
 struct Session {
@@ -122,6 +125,21 @@ body::SegmentOrientationTable session_segments(const SessionArgs& a, const Sessi
     for (std::size_t j = 0; j < rep.joints.size(); ++j)
       fmt::print("joint heading correction {:<10} final {:+.1f} deg, largest {:.1f} deg\n",
                  rep.joints[j], rep.final_deg[j], rep.max_abs_deg[j]);
+  }
+  if (body::stance_tilt_applies(body::parse_stance_tilt_mode(a.stance_tilt), a.filter)) {
+    body::StanceTiltOptions to;
+    to.time_constant_s = a.stance_tilt_tau_s;
+    const auto rep =
+        body::correct_stance_tilt(s.model, cal, body::match_nodes(s.model, s.nodes), seg, to);
+    if (!rep.feet.empty()) {
+      std::vector<std::string> shares;
+      for (std::size_t j = 0; j < rep.feet.size(); ++j)
+        shares.push_back(fmt::format("{} {:.0f}%", rep.feet[j], 100 * rep.stance_share[j]));
+      fmt::print(
+          "stance tilt correction on {} segments (stance: {}): RMS {:.2f} deg, largest {:.2f} "
+          "deg\n",
+          rep.segments, fmt::join(shares, ", "), rep.rms_deg, rep.max_deg);
+    }
   }
   body::lowpass_axial_segments(s.model, seg, a.axial_lowpass_hz);
   return seg;
@@ -201,6 +219,8 @@ struct EvalArgs {
   double axial_lowpass_hz = body::kDefaultAxialLowpassHz;
   bool functional_only = false, no_functional_phase = false, no_mag = false, mount_random = false;
   bool foot_stance = false;
+  std::string stance_tilt = "auto";
+  double stance_tilt_tau_s = body::StanceTiltOptions{}.time_constant_s;
 };
 
 void plot_session(const std::string& path, const body::SimSession& s,
@@ -266,7 +286,9 @@ void run_eval(const EvalArgs& a) {
       a.mount_random ? std::string("uniformly random, no nominal axes")
                      : fmt::format("{:g}-{:g} deg off", a.mount_offset_deg / 2, a.mount_offset_deg),
       a.no_functional_phase ? "no" : "with", a.wobble,
-      a.no_mag ? "6D, joint heading correction" : "9D", a.walk_s);
+      std::string(a.no_mag ? "6D, joint heading correction" : "9D") + ", stance tilt " +
+          a.stance_tilt,
+      a.walk_s);
   const char* channels[] = {"hip_r.flexion",       "hip_l.flexion",   "knee_r.flexion",
                             "knee_l.flexion",      "hip_r.adduction", "hip_r.internal_rotation",
                             "ankle_r.dorsiflexion"};
@@ -291,9 +313,12 @@ void run_eval(const EvalArgs& a) {
   for (const auto& f : a.filters) {
     if (f != a.filters.front()) body::refuse_session(s, f, !a.no_mag, a.foot_stance);
     std::vector<body::SessionEvaluation> evs;
+    body::StanceTiltOptions to;
+    to.time_constant_s = a.stance_tilt_tau_s;
     for (bool functional : {false, true}) {
       if (a.functional_only && !functional) continue;
-      evs.push_back(body::evaluate_session(s, functional, a.axial_lowpass_hz));
+      evs.push_back(body::evaluate_session(s, functional, a.axial_lowpass_hz,
+                                           body::parse_stance_tilt_mode(a.stance_tilt), to));
       const auto& ev = evs.back();
       fmt::print("{:<8} {:<18}", f, ev.calibration.method);
       for (const char* c : channels) fmt::print(" {:>10.2f}", ev.find(c)->rmse_deg);
@@ -345,6 +370,22 @@ void add_session_options(CLI::App* c, SessionArgs& a) {
               "docs/experiments.md)");
 }
 
+constexpr const char* kStanceTiltHelp =
+    "Chain-wide tilt correction from the feet's stances: while a foot stands, its "
+    "accelerometer's gravity levels every segment of its chain together, joint angles "
+    "unchanged (docs/body.md): on, off, auto (on with the robust filter)";
+constexpr const char* kStanceTiltTauHelp =
+    "Time constant of the stance tilt correction, s of stance (held between stances)";
+
+void add_stance_tilt_options(CLI::App* c, std::string& mode, double& tau) {
+  c->add_option("--stance-tilt", mode, kStanceTiltHelp)
+      ->check(CLI::IsMember({"on", "off", "auto"}))
+      ->capture_default_str();
+  c->add_option("--stance-tilt-tau", tau, kStanceTiltTauHelp)
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+}
+
 void add_output_options(CLI::App* c, SessionArgs& a) {
   c->add_option("--calibration", a.calibration,
                 "Body calibration JSON (default: the one stored in the recording)");
@@ -373,6 +414,7 @@ void add_output_options(CLI::App* c, SessionArgs& a) {
                 "in gait lies below 6 Hz; offline only; 0: off")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  add_stance_tilt_options(c, a.stance_tilt, a.stance_tilt_tau_s);
 }
 
 }  // namespace
@@ -458,6 +500,7 @@ void add_body_command(CLI::App& app) {
                "Fuse the feet with the robust filter's stance-phase gravity update (the still foot "
                "levels itself; the foot's orientation in running, not the ankle angles: "
                "docs/experiments.md)");
+  add_stance_tilt_options(ev, ea->stance_tilt, ea->stance_tilt_tau_s);
   ev->add_flag("--functional", ea->functional_only,
                "Only the static + functional calibration (default: both)");
   ev->add_flag("--no-functional-phase", ea->no_functional_phase,

@@ -112,6 +112,7 @@ SimSession simulate_session(const BodyModel& model, const SimSessionOptions& opt
     ro.use_magnetometer = opt.use_magnetometer;
     if (opt.foot_stance_update) ro = segment_run_options(model, i, ro);
     s.magnetometer = opt.use_magnetometer;
+    s.filter = opt.filter;
     s.nodes[i] = fuse_node(s.recordings[i], model.segments[i].node, ro);
     const sim::NodeMount& node = sc.nodes[index[i]];
     const Quatd q_c =
@@ -150,6 +151,7 @@ void refuse_session(SimSession& s, const std::string& filter, bool use_magnetome
     ro.use_magnetometer = use_magnetometer;
     if (foot_stance_update) ro = segment_run_options(s.model, i, ro);
     s.magnetometer = use_magnetometer;
+    s.filter = filter;
     s.nodes[i] = fuse_node(s.recordings[i], s.model.segments[i].node, ro);
   });
 }
@@ -160,7 +162,9 @@ const ChannelError* SessionEvaluation::find(const std::string& channel) const {
   return nullptr;
 }
 
-SessionEvaluation evaluate_session(const SimSession& s, bool functional, double axial_lowpass_hz) {
+SessionEvaluation evaluate_session(const SimSession& s, bool functional, double axial_lowpass_hz,
+                                   StanceTiltMode stance_tilt,
+                                   const StanceTiltOptions& stance_tilt_options) {
   const auto nodes = match_nodes(s.model, s.nodes);
   SessionEvaluation ev;
   CalibrationOptions copt;
@@ -169,6 +173,8 @@ SessionEvaluation evaluate_session(const SimSession& s, bool functional, double 
   if (functional) calibrate_functional(s.model, nodes, s.functional_window, ev.calibration, copt);
   auto est_seg = segment_orientations(s.model, ev.calibration, nodes);
   if (!s.magnetometer) correct_joint_headings(s.model, est_seg);
+  if (stance_tilt_applies(stance_tilt, s.filter))
+    correct_stance_tilt(s.model, ev.calibration, nodes, est_seg, stance_tilt_options);
   lowpass_axial_segments(s.model, est_seg, axial_lowpass_hz);
   ev.estimate = joint_angle_table(s.model, est_seg);
   ev.truth = joint_angle_table(s.model, s.truth);

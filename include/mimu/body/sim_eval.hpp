@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "mimu/body/orientation_table.hpp"
+#include "mimu/body/stance_tilt.hpp"
 #include "mimu/sim/gait.hpp"
 
 namespace mimu::body {
@@ -34,7 +35,8 @@ struct SimSessionOptions {
   /// The feet fused with the robust filter's stance-phase gravity update
   /// (segment_run_options). Off by default: it levels the feet, but not the
   /// shanks, whose lean the feet then no longer share, so the ankle angles
-  /// come out worse (docs/body.md).
+  /// come out worse (docs/body.md); evaluate_session's stance tilt
+  /// correction levels the whole chain instead.
   bool foot_stance_update = false;
 };
 
@@ -45,6 +47,7 @@ struct SimSession {
   TimeWindow static_window, functional_window;
   std::vector<NodeSeries> nodes;          // fused, model order
   bool magnetometer = true;               // fused in 9D
+  std::string filter;                     // the filter the nodes were fused with
   std::vector<io::Recording> recordings;  // raw readings, model order
   std::vector<sensor::NodeCalibration> sensor_calibrations;
   /// True segment orientations (ISB frames): the bones', without the
@@ -89,8 +92,13 @@ struct SessionEvaluation {
 /// knee and ankle axes as `mimu body angles` does (joint_heading.hpp). The
 /// estimated segments' axial rotations are low-passed at axial_lowpass_hz
 /// (lowpass_axial_segments; 0: not) before scoring, as the offline commands
-/// do by default.
+/// do by default. The whole chain's tilt is corrected from the feet's
+/// stances (stance_tilt.hpp) after the heading correction, as the offline
+/// commands do: by default (kAuto) when the session was fused with the
+/// robust filter.
 SessionEvaluation evaluate_session(const SimSession& s, bool functional,
-                                   double axial_lowpass_hz = kDefaultAxialLowpassHz);
+                                   double axial_lowpass_hz = kDefaultAxialLowpassHz,
+                                   StanceTiltMode stance_tilt = StanceTiltMode::kAuto,
+                                   const StanceTiltOptions& stance_tilt_options = {});
 
 }  // namespace mimu::body
