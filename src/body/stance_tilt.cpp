@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 namespace mimu::body {
 namespace {
@@ -56,90 +57,127 @@ StanceTiltMode parse_stance_tilt_mode(const std::string& s) {
   throw BodyError(fmt::format("stance tilt '{}': expected auto, on or off", s));
 }
 
+StanceTilt::StanceTilt(const BodyModel& model, const BodyCalibration& cal,
+                       std::vector<double> still_gravity, const StanceTiltOptions& opt)
+    : opt_(opt), gravity_(std::move(still_gravity)) {
+  const std::size_t ns = model.segments.size();
+  if (cal.segments.size() != ns)
+    throw BodyError(fmt::format("StanceTilt: {} calibrated segments, {} model segments",
+                                cal.segments.size(), ns));
+  if (!gravity_.empty() && gravity_.size() != ns)
+    throw BodyError(
+        fmt::format("StanceTilt: {} still gravities, {} model segments", gravity_.size(), ns));
+  if (gravity_.empty()) gravity_.assign(ns, math::kStandardGravity);
+  for (const auto& c : cal.segments) segment_in_sensor_.push_back(c.q_segment_in_sensor);
+  // One correction per tree of the model that holds a foot.
+  for (std::size_t root = 0; root < ns; ++root) {
+    if (model.segments[root].parent >= 0) continue;
+    Chain ch;
+    ch.root = root;
+    for (std::size_t i = 0; i < ns; ++i) {
+      if (root_of(model, i) != root) continue;
+      ch.segments.push_back(i);
+      if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle) {
+        ch.feet.push_back(feet_.size());
+        feet_.push_back(i);
+      }
+    }
+    if (!ch.feet.empty()) chains_.push_back(std::move(ch));
+  }
+  stance_count_.assign(feet_.size(), 0);
+  still_s_.assign(feet_.size(), 0.0);
+}
+
+std::size_t StanceTilt::corrected_segments() const {
+  std::size_t n = 0;
+  for (const auto& ch : chains_) n += ch.segments.size();
+  return n;
+}
+
+double StanceTilt::update(double dt, std::vector<Quatd>& q, const std::vector<Vec3>& gyr,
+                          const std::vector<Vec3>& acc) {
+  if (!(opt_.time_constant_s > 0)) return 0;
+  const double gyr_max = opt_.gyr_threshold_dps / math::kDegPerRad;
+  double largest = 0;
+  for (Chain& ch : chains_) {
+    ch.psi = heading_or(q[ch.root], ch.psi);
+    const double c = std::cos(ch.psi), s = std::sin(ch.psi);
+    Eigen::Vector2d measured = Eigen::Vector2d::Zero();
+    int standing = 0;
+    for (std::size_t j : ch.feet) {
+      const std::size_t f = feet_[j];
+      const Vec3& a = acc[f];
+      const double an = a.norm();
+      const bool still = gyr[f].norm() < gyr_max && std::abs(an - gravity_[f]) < opt_.acc_threshold;
+      still_s_[j] = still ? still_s_[j] + dt : 0.0;
+      if (!still || still_s_[j] < opt_.min_duration_s) continue;
+      ++stance_count_[j];
+      // The sensor's specific force in the earth frame: q_segment =
+      // q_heading (x) q_sensor (x) q_segment_in_sensor, so the sensor's
+      // frame is the segment's turned back by q_segment_in_sensor.
+      const Vec3 v =
+          math::rotate<double>(q[f], math::rotate_inverse<double>(segment_in_sensor_[f], a / an));
+      const Vec3 r = tilt_to_vertical(v);
+      measured += Eigen::Vector2d(c * r.x() + s * r.y(), -s * r.x() + c * r.y());
+      ++standing;
+    }
+    // dt of stance time per sample with a foot standing (both: their mean).
+    if (standing > 0)
+      ch.held += std::min(1.0, dt / opt_.time_constant_s) * (measured / standing - ch.held);
+    const Vec3 r(c * ch.held.x() - s * ch.held.y(), s * ch.held.x() + c * ch.held.y(), 0.0);
+    const double angle = r.norm();
+    if (angle > 0) {
+      const Quatd turn = math::quat_from_rotation_vector<double>(r);
+      for (std::size_t i : ch.segments) q[i] = math::quat_multiply<double>(turn, q[i]);
+    }
+    largest = std::max(largest, angle);
+  }
+  return largest;
+}
+
 StanceTiltReport correct_stance_tilt(const BodyModel& model, const BodyCalibration& cal,
                                      const std::vector<const NodeSeries*>& nodes,
                                      SegmentOrientationTable& seg, const StanceTiltOptions& opt) {
   StanceTiltReport rep;
   const std::size_t ns = model.segments.size();
-  if (seg.size() < 2 || !(opt.time_constant_s > 0)) return rep;
   if (nodes.size() != ns || cal.segments.size() != ns || seg.quats.size() != ns)
     throw BodyError(fmt::format(
         "correct_stance_tilt: {} nodes, {} calibrated segments, {} table segments, {} model "
         "segments",
         nodes.size(), cal.segments.size(), seg.quats.size(), ns));
-  const double gyr_max = opt.gyr_threshold_dps / math::kDegPerRad;
-  double sum_sq = 0;
-  std::size_t applied = 0;
-  // One correction per tree of the model that holds a foot.
-  for (std::size_t root = 0; root < ns; ++root) {
-    if (model.segments[root].parent >= 0) continue;
-    std::vector<std::size_t> chain, feet;
-    for (std::size_t i = 0; i < ns; ++i) {
-      if (root_of(model, i) != root) continue;
-      chain.push_back(i);
-      if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle)
-        feet.push_back(i);
-    }
-    if (feet.empty()) continue;
-    std::vector<double> still_s(feet.size(), 0.0), g(feet.size());
-    for (std::size_t j = 0; j < feet.size(); ++j)
-      g[j] = still_reading(*nodes[feet[j]], cal.static_window);
-    std::vector<std::size_t> stance_count(feet.size(), 0);
-    Eigen::Vector2d held = Eigen::Vector2d::Zero();  // error in the root's heading frame
-    double psi = 0;
-    const std::size_t n = std::min(seg.size(), seg.quats[root].size());
-    for (std::size_t k = 0; k < n; ++k) {
-      const double dt = k == 0 ? 0.0 : seg.time_s[k] - seg.time_s[k - 1];
-      psi = heading_or(seg.quats[root][k], psi);
-      const double c = std::cos(psi), s = std::sin(psi);
-      Eigen::Vector2d measured = Eigen::Vector2d::Zero();
-      int standing = 0;
-      for (std::size_t j = 0; j < feet.size(); ++j) {
-        const std::size_t f = feet[j];
-        const NodeSeries& node = *nodes[f];
-        if (k >= node.size() || k >= node.acc.size() || k >= node.gyr.size()) continue;
-        const Vec3& a = node.acc[k];
-        const double an = a.norm();
-        const bool still = node.gyr[k].norm() < gyr_max && std::abs(an - g[j]) < opt.acc_threshold;
-        still_s[j] = still ? still_s[j] + dt : 0.0;
-        if (!still || still_s[j] < opt.min_duration_s) continue;
-        ++stance_count[j];
-        // The sensor's specific force in the table's earth frame: q_segment
-        // = q_heading (x) q_sensor (x) q_segment_in_sensor, so the sensor's
-        // frame is the segment's turned back by q_segment_in_sensor.
-        const Vec3 v = math::rotate<double>(
-            seg.quats[f][k],
-            math::rotate_inverse<double>(cal.segments[f].q_segment_in_sensor, a / an));
-        const Vec3 r = tilt_to_vertical(v);
-        measured += Eigen::Vector2d(c * r.x() + s * r.y(), -s * r.x() + c * r.y());
-        ++standing;
-      }
-      if (standing > 0) {
-        // dt of stance time per standing sample (both feet: their mean).
-        const double w = std::min(1.0, dt / opt.time_constant_s);
-        held += w * (measured / standing - held);
-      }
-      const Vec3 r(c * held.x() - s * held.y(), s * held.x() + c * held.y(), 0.0);
-      const double angle = r.norm();
-      if (angle > 0) {
-        const Quatd q = math::quat_from_rotation_vector<double>(r);
-        for (std::size_t i : chain)
-          if (k < seg.quats[i].size())
-            seg.quats[i][k] = math::quat_multiply<double>(q, seg.quats[i][k]);
-      }
-      sum_sq += angle * angle;
-      ++applied;
-      rep.max_deg = std::max(rep.max_deg, angle * math::kDegPerRad);
-    }
-    for (std::size_t j = 0; j < feet.size(); ++j) {
-      rep.feet.push_back(model.segments[feet[j]].name);
-      rep.stance_share.push_back(
-          n > 0 ? static_cast<double>(stance_count[j]) / static_cast<double>(n) : 0.0);
-    }
-    rep.segments += chain.size();
+  std::vector<double> gravity(ns, math::kStandardGravity);
+  for (std::size_t i = 0; i < ns; ++i)
+    if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle)
+      gravity[i] = still_reading(*nodes[i], cal.static_window);
+  StanceTilt tilt(model, cal, gravity, opt);
+  for (std::size_t f : tilt.feet()) rep.feet.push_back(model.segments[f].name);
+  rep.segments = tilt.corrected_segments();
+  std::size_t n = seg.size();
+  for (std::size_t i = 0; i < ns; ++i) {
+    n = std::min(n, seg.quats[i].size());
+    n = std::min({n, nodes[i]->gyr.size(), nodes[i]->acc.size()});
   }
-  rep.rms_deg =
-      applied > 0 ? std::sqrt(sum_sq / static_cast<double>(applied)) * math::kDegPerRad : 0.0;
+  if (tilt.feet().empty() || !(opt.time_constant_s > 0) || n == 0) {
+    rep.stance_share.assign(rep.feet.size(), 0.0);
+    return rep;
+  }
+  std::vector<Quatd> q(ns);
+  std::vector<Vec3> gyr(ns), acc(ns);
+  double sum_sq = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    for (std::size_t i = 0; i < ns; ++i) {
+      q[i] = seg.quats[i][k];
+      gyr[i] = nodes[i]->gyr[k];
+      acc[i] = nodes[i]->acc[k];
+    }
+    const double a = tilt.update(k == 0 ? 0.0 : seg.time_s[k] - seg.time_s[k - 1], q, gyr, acc);
+    for (std::size_t i = 0; i < ns; ++i) seg.quats[i][k] = q[i];
+    sum_sq += a * a;
+    rep.max_deg = std::max(rep.max_deg, a * math::kDegPerRad);
+  }
+  for (std::size_t c : tilt.stance_samples())
+    rep.stance_share.push_back(static_cast<double>(c) / static_cast<double>(n));
+  rep.rms_deg = std::sqrt(sum_sq / static_cast<double>(n)) * math::kDegPerRad;
   return rep;
 }
 

@@ -58,6 +58,7 @@
 // must run first: the correction is measured and applied in that frame.
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
 
@@ -100,11 +101,51 @@ struct StanceTiltReport {
   double rms_deg = 0, max_deg = 0;   // of the applied correction over the recording
 };
 
+/// The correction sample by sample (causal), for one model: what
+/// correct_stance_tilt runs over a table, and what a live pipeline keeps per
+/// chain (feed every frame to update(), in order).
+class StanceTilt {
+ public:
+  /// still_gravity: per model segment, its sensor's |a| standing still, m/s^2
+  /// (only the feet's are read; empty: the standard gravity).
+  StanceTilt(const BodyModel& model, const BodyCalibration& cal,
+             std::vector<double> still_gravity = {}, const StanceTiltOptions& opt = {});
+
+  /// One sample dt s after the last (0 for the first): q holds every
+  /// segment's orientation (model order, as segment_orientations gives
+  /// them, after any heading correction), gyr and acc every segment's
+  /// node's calibrated readings (rad/s, m/s^2; only the feet's are read).
+  /// Corrects q in place and returns the angle of the correction applied, rad
+  /// (the largest over the model's chains).
+  double update(double dt, std::vector<Quatd>& q, const std::vector<Eigen::Vector3d>& gyr,
+                const std::vector<Eigen::Vector3d>& acc);
+
+  const std::vector<std::size_t>& feet() const { return feet_; }
+  /// Samples each foot (feet() order) was in stance.
+  const std::vector<std::size_t>& stance_samples() const { return stance_count_; }
+  /// Segments in a chain with a foot.
+  std::size_t corrected_segments() const;
+
+ private:
+  struct Chain {
+    std::size_t root = 0;
+    std::vector<std::size_t> segments, feet;         // feet: indices into feet_
+    Eigen::Vector2d held = Eigen::Vector2d::Zero();  // in the root's heading frame, rad
+    double psi = 0;                                  // root heading, rad
+  };
+  StanceTiltOptions opt_;
+  std::vector<Quatd> segment_in_sensor_;
+  std::vector<Chain> chains_;
+  std::vector<std::size_t> feet_, stance_count_;
+  std::vector<double> gravity_, still_s_;
+};
+
 /// Corrects the table in place: nodes in model order (match_nodes, the
 /// nodes the table was made from), cal the calibration it was made with.
 /// Run it on segment_orientations' table after any heading correction and
 /// before lowpass_axial_segments. A model without a foot (a segment below
-/// an ankle joint) is left as it is.
+/// an ankle joint) is left as it is. The feet's still gravity is their mean
+/// |a| over cal.static_window.
 StanceTiltReport correct_stance_tilt(const BodyModel& model, const BodyCalibration& cal,
                                      const std::vector<const NodeSeries*>& nodes,
                                      SegmentOrientationTable& seg,
