@@ -10,6 +10,8 @@
 #include <numbers>
 
 #include "mimu/body/sim_eval.hpp"
+#include "mimu/body/stance_tilt.hpp"
+#include "mimu/math/units.hpp"
 #include "mimu/sim/scenario.hpp"
 
 namespace body_eval_test {
@@ -263,12 +265,74 @@ TEST(BodyEval, TheRunningFootIsTrackedOnTheCircleFromItsStances) {
   }
 }
 
+// The stance tilt correction on a known lean: every segment's estimate
+// tilted by the same 5 deg about a horizontal axis, the feet's sensors
+// reading gravity in their true frames. Standing, the correction takes the
+// lean out of every segment (within 0.05 deg after 1 s of stance) and keeps
+// every relative orientation; with the feet turning at 60 deg/s (no
+// stance) it holds what it has (nothing).
+TEST(BodyEval, StanceTiltTakesACommonLeanOutOfTheChain) {
+  const auto model =
+      mimu::body::read_body_model(std::string(MIMU_SOURCE_DIR) + "/config/body/lower_body.json");
+  const std::size_t n = model.segments.size();
+  mimu::body::BodyCalibration cal;
+  for (std::size_t i = 0; i < n; ++i) {
+    mimu::body::SegmentCalibration c;
+    c.segment = model.segments[i].name;
+    // Each sensor turned on its segment differently.
+    c.q_segment_in_sensor = mimu::math::quat_from_rotation_vector<double>(
+        Eigen::Vector3d(0.1 * static_cast<double>(i), -0.2, 0.3));
+    cal.segments.push_back(c);
+  }
+  const auto lean = mimu::math::quat_from_rotation_vector<double>(
+      Eigen::Vector3d(std::cos(0.7), std::sin(0.7), 0) * (5.0 / kRadToDeg));
+  std::vector<mimu::body::Quatd> truth(n);
+  for (std::size_t i = 0; i < n; ++i)
+    truth[i] = mimu::math::quat_from_rotation_vector<double>(
+        Eigen::Vector3d(0.05 * static_cast<double>(i), 0.1, 1.0 + 0.2 * static_cast<double>(i)));
+  const double g = mimu::math::kStandardGravity;
+  for (const bool standing : {true, false}) {
+    mimu::body::StanceTilt tilt(model, cal);
+    ASSERT_EQ(tilt.feet().size(), 2u);
+    EXPECT_EQ(tilt.corrected_segments(), n);
+    std::vector<mimu::body::Quatd> q(n);
+    std::vector<Eigen::Vector3d> gyr(n, Eigen::Vector3d(0, 0, standing ? 0.0 : 60.0 / kRadToDeg));
+    std::vector<Eigen::Vector3d> acc(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      // The sensor's true orientation and its reading of gravity.
+      const auto q_sensor = mimu::math::quat_multiply<double>(
+          truth[i], mimu::math::quat_conjugate<double>(cal.segments[i].q_segment_in_sensor));
+      acc[i] = mimu::math::rotate_inverse<double>(q_sensor, Eigen::Vector3d(0, 0, g));
+    }
+    for (int k = 0; k < 200; ++k) {  // 1 s at 200 Hz
+      for (std::size_t i = 0; i < n; ++i) q[i] = mimu::math::quat_multiply<double>(lean, truth[i]);
+      tilt.update(k == 0 ? 0.0 : 0.005, q, gyr, acc);
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const double err = mimu::math::quat_angle_between<double>(q[i], truth[i]) * kRadToDeg;
+      if (standing)
+        EXPECT_LT(err, 0.05) << model.segments[i].name;
+      else
+        EXPECT_NEAR(err, 5.0, 1e-9) << model.segments[i].name;
+      if (model.segments[i].parent < 0) continue;
+      const auto p = static_cast<std::size_t>(model.segments[i].parent);
+      const auto rel =
+          mimu::math::quat_multiply<double>(mimu::math::quat_conjugate<double>(q[p]), q[i]);
+      const auto rel_true =
+          mimu::math::quat_multiply<double>(mimu::math::quat_conjugate<double>(truth[p]), truth[i]);
+      EXPECT_LT(mimu::math::quat_angle_between<double>(rel, rel_true), 1e-9)
+          << model.segments[i].name;
+    }
+  }
+}
+
 // The whole chain levelled from the feet's stances (stance_tilt.hpp, the
 // default of evaluate_session) on the default 8 m circle: without it every
 // segment leans towards the centre by about 5.5 deg (the centripetal
 // acceleration in each filter's low-passed specific force), feet included;
 // with it the feet come within the 5 deg goal, and because every segment of
-// the chain turns by the same earth-frame rotation, no joint angle changes.
+// the chain turns by the same earth-frame rotation, no joint angle changes
+// (the ankles within the 3 deg goal, as without).
 TEST(BodyEval, TheRunningChainIsLevelledOnTheCircleFromTheFeetsStances) {
   const auto s = running_session(12, [](mimu::body::SimSessionOptions&) {});
   const auto with = mimu::body::evaluate_session(s, true);
@@ -286,9 +350,11 @@ TEST(BodyEval, TheRunningChainIsLevelledOnTheCircleFromTheFeetsStances) {
   ASSERT_EQ(with.errors.size(), without.errors.size());
   for (std::size_t c = 0; c < with.errors.size(); ++c) {
     const auto& e = with.errors[c];
-    if (e.channel.rfind("ankle", 0) == 0)
+    if (e.channel.rfind("ankle", 0) == 0) {
       std::printf("running, 8 m circle: %-26s RMSE %.2f deg (%.2f without)\n", e.channel.c_str(),
                   e.rmse_deg, without.errors[c].rmse_deg);
+      EXPECT_LT(e.rmse_deg, 3.0) << e.channel;
+    }
     EXPECT_NEAR(e.rmse_deg, without.errors[c].rmse_deg, 0.01) << e.channel;
   }
 }
