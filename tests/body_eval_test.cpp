@@ -310,9 +310,13 @@ TEST(BodyEval, StanceTiltTakesACommonLeanOutOfTheChain) {
     }
     for (std::size_t i = 0; i < n; ++i) {
       const double err = mimu::math::quat_angle_between<double>(q[i], truth[i]) * kRadToDeg;
-      if (standing)
+      if (standing) {
         EXPECT_LT(err, 0.05) << model.segments[i].name;
-      else
+        EXPECT_NEAR(
+            mimu::math::quat_angle_between<double>(tilt.turn(i), mimu::body::Quatd(1, 0, 0, 0)) *
+                kRadToDeg,
+            5.0, 0.05);
+      } else
         EXPECT_NEAR(err, 5.0, 1e-9) << model.segments[i].name;
       if (model.segments[i].parent < 0) continue;
       const auto p = static_cast<std::size_t>(model.segments[i].parent);

@@ -84,6 +84,9 @@ StanceTilt::StanceTilt(const BodyModel& model, const BodyCalibration& cal,
     }
     if (!ch.feet.empty()) chains_.push_back(std::move(ch));
   }
+  chain_of_.assign(ns, -1);
+  for (std::size_t c = 0; c < chains_.size(); ++c)
+    for (std::size_t i : chains_[c].segments) chain_of_[i] = static_cast<int>(c);
   stance_count_.assign(feet_.size(), 0);
   still_s_.assign(feet_.size(), 0.0);
 }
@@ -92,6 +95,11 @@ std::size_t StanceTilt::corrected_segments() const {
   std::size_t n = 0;
   for (const auto& ch : chains_) n += ch.segments.size();
   return n;
+}
+
+Quatd StanceTilt::turn(std::size_t segment) const {
+  const int c = segment < chain_of_.size() ? chain_of_[segment] : -1;
+  return c < 0 ? Quatd(1, 0, 0, 0) : chains_[static_cast<std::size_t>(c)].turn;
 }
 
 double StanceTilt::update(double dt, std::vector<Quatd>& q, const std::vector<Vec3>& gyr,
@@ -126,10 +134,9 @@ double StanceTilt::update(double dt, std::vector<Quatd>& q, const std::vector<Ve
       ch.held += std::min(1.0, dt / opt_.time_constant_s) * (measured / standing - ch.held);
     const Vec3 r(c * ch.held.x() - s * ch.held.y(), s * ch.held.x() + c * ch.held.y(), 0.0);
     const double angle = r.norm();
-    if (angle > 0) {
-      const Quatd turn = math::quat_from_rotation_vector<double>(r);
-      for (std::size_t i : ch.segments) q[i] = math::quat_multiply<double>(turn, q[i]);
-    }
+    ch.turn = angle > 0 ? math::quat_from_rotation_vector<double>(r) : Quatd(1, 0, 0, 0);
+    if (angle > 0)
+      for (std::size_t i : ch.segments) q[i] = math::quat_multiply<double>(ch.turn, q[i]);
     largest = std::max(largest, angle);
   }
   return largest;

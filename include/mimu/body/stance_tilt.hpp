@@ -125,6 +125,10 @@ class StanceTilt {
   const std::vector<std::size_t>& stance_samples() const { return stance_count_; }
   /// Segments in a chain with a foot.
   std::size_t corrected_segments() const;
+  /// The earth-frame turn the last update() applied to a segment (on the
+  /// left of its orientation; identity outside a foot's chain): what a live
+  /// pipeline applies to the segments it serves between updates.
+  Quatd turn(std::size_t segment) const;
 
  private:
   struct Chain {
@@ -132,10 +136,12 @@ class StanceTilt {
     std::vector<std::size_t> segments, feet;         // feet: indices into feet_
     Eigen::Vector2d held = Eigen::Vector2d::Zero();  // in the root's heading frame, rad
     double psi = 0;                                  // root heading, rad
+    Quatd turn = Quatd(1, 0, 0, 0);                  // applied by the last update
   };
   StanceTiltOptions opt_;
   std::vector<Quatd> segment_in_sensor_;
   std::vector<Chain> chains_;
+  std::vector<int> chain_of_;  // per segment: index into chains_, -1: none
   std::vector<std::size_t> feet_, stance_count_;
   std::vector<double> gravity_, still_s_;
 };
