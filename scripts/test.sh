@@ -48,10 +48,14 @@ stage "clang-format"
 bash scripts/check_format.sh
 
 stage "ASan/UBSan build"
-# -O1: the sanitizers' recommended level, and about a third less compile
-# time than -O2 for the Eigen-heavy sources; NDEBUG as in a release.
+# -Og: GCC's -O1 without the passes that cost compile time for debugging's
+# sake. With ASan and UBSan it compiles the heavy sources a third faster
+# than -O1 (mimu_calib 96 -> 64 s of CPU, the CLI's first unity source 45 ->
+# 29 s, http_session.cpp 31 -> 21 s) and the suite then takes about a fifth
+# more CPU (611 s against 519): about 240 s of CPU less in all, on a 2-core
+# machine two minutes. NDEBUG as in a release.
 cmake -S . -B build-test -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DMIMU_SANITIZE=ON \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-Og -g1 -DNDEBUG" -DMIMU_SANITIZE=ON \
   -DMIMU_WERROR=ON -DMIMU_FIRMWARE=ON -DMIMU_PYTHON=OFF
 stage "clang-tidy"
 tidy=$(command -v clang-tidy-14 || command -v clang-tidy)
