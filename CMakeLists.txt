@@ -2,7 +2,7 @@ cmake_minimum_required(VERSION 3.22)
 # The one version number: --version, the Python module and the CMake package
 # take it from here, and CTest `version` checks that CHANGELOG.md's newest
 # entry names it.
-project(mimu VERSION 0.10.0 LANGUAGES CXX C)
+project(mimu VERSION 0.11.0 LANGUAGES CXX C)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
