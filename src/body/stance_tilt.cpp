@@ -142,6 +142,19 @@ double StanceTilt::update(double dt, std::vector<Quatd>& q, const std::vector<Ve
   return largest;
 }
 
+std::vector<double> stance_still_gravity(const BodyModel& model, const BodyCalibration& cal,
+                                         const std::vector<const NodeSeries*>& nodes) {
+  const std::size_t ns = model.segments.size();
+  if (nodes.size() != ns)
+    throw BodyError(
+        fmt::format("stance_still_gravity: {} nodes, {} model segments", nodes.size(), ns));
+  std::vector<double> gravity(ns, math::kStandardGravity);
+  for (std::size_t i = 0; i < ns; ++i)
+    if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle)
+      gravity[i] = still_reading(*nodes[i], cal.static_window);
+  return gravity;
+}
+
 StanceTiltReport correct_stance_tilt(const BodyModel& model, const BodyCalibration& cal,
                                      const std::vector<const NodeSeries*>& nodes,
                                      SegmentOrientationTable& seg, const StanceTiltOptions& opt) {
@@ -152,11 +165,7 @@ StanceTiltReport correct_stance_tilt(const BodyModel& model, const BodyCalibrati
         "correct_stance_tilt: {} nodes, {} calibrated segments, {} table segments, {} model "
         "segments",
         nodes.size(), cal.segments.size(), seg.quats.size(), ns));
-  std::vector<double> gravity(ns, math::kStandardGravity);
-  for (std::size_t i = 0; i < ns; ++i)
-    if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle)
-      gravity[i] = still_reading(*nodes[i], cal.static_window);
-  StanceTilt tilt(model, cal, gravity, opt);
+  StanceTilt tilt(model, cal, stance_still_gravity(model, cal, nodes), opt);
   for (std::size_t f : tilt.feet()) rep.feet.push_back(model.segments[f].name);
   rep.segments = tilt.corrected_segments();
   std::size_t n = seg.size();

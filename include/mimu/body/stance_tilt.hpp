@@ -146,6 +146,14 @@ class StanceTilt {
   std::vector<double> gravity_, still_s_;
 };
 
+/// Per model segment, its sensor's |a| standing still as the correction
+/// takes it (StanceTilt's still_gravity): a foot's mean |a| over
+/// cal.static_window (the standard gravity when the window holds none of its
+/// samples), the standard gravity for the other segments. nodes in model
+/// order (match_nodes); BodyError when their count is not the model's.
+std::vector<double> stance_still_gravity(const BodyModel& model, const BodyCalibration& cal,
+                                         const std::vector<const NodeSeries*>& nodes);
+
 /// Corrects the table in place: nodes in model order (match_nodes, the
 /// nodes the table was made from), cal the calibration it was made with.
 /// Run it on segment_orientations' table after any heading correction and

@@ -56,6 +56,10 @@ LiveBody::LiveBody(body::BodyModel model, const std::vector<NodeInfo>& nodes, Li
   joints_ = model_.joints();
   cal_ = nominal_calibration(model_);
   cal_source_ = cal_ ? "nominal" : "none";
+  tilt_on_ = body::stance_tilt_applies(opt_.stance_tilt, opt_.filter);
+  tilt_q_.resize(model_.segments.size());
+  tilt_gyr_.resize(model_.segments.size());
+  tilt_acc_.resize(model_.segments.size());
 }
 
 LiveBody::~LiveBody() {
@@ -71,6 +75,19 @@ void LiveBody::offer(const FrameEvent& ev) {
   {
     std::lock_guard lock(mu_);
     last_ = ev.frame;
+    if (tilt_ && tilt_on_) {
+      // Every frame, as offline every sample: the held lean is low-passed
+      // over the stances and followed through the root's heading.
+      for (std::size_t i = 0; i < tilt_q_.size(); ++i) {
+        const NodeFrame& n = f.nodes[node_of_segment_[i]];
+        tilt_q_[i] = cal_->segment_orientation(i, n.quat);
+        tilt_gyr_[i] = n.gyr;
+        tilt_acc_[i] = n.acc;
+      }
+      tilt_->update(tilt_started_ ? 1.0 / std::max(f.rate_hz, 1.0) : 0.0, tilt_q_, tilt_gyr_,
+                    tilt_acc_);
+      tilt_started_ = true;
+    }
     if (phase_ != Phase::kStill && phase_ != Phase::kMoving) return;
     if (awaiting_cue_) return;
     phase_t_s_ = phase_t_s_ < 0 ? 0.0 : phase_t_s_ + 1.0 / std::max(f.rate_hz, 1.0);
@@ -126,6 +143,7 @@ json LiveBody::start_calibration(double static_s, double functional_s) {
 
 void LiveBody::solve(std::vector<body::NodeSeries> series, double static_s, double functional_s) {
   std::shared_ptr<body::BodyCalibration> cal;
+  std::optional<body::StanceTilt> tilt;
   std::string error;
   try {
     std::vector<const body::NodeSeries*> nodes;
@@ -136,6 +154,9 @@ void LiveBody::solve(std::vector<body::NodeSeries> series, double static_s, doub
     body::calibrate_functional(model_, nodes, {static_s, static_s + functional_s}, *cal,
                                opt_.calibration);
     body::require_complete(*cal);
+    // Each foot's reading of gravity over the same static window as offline.
+    tilt.emplace(model_, *cal, body::stance_still_gravity(model_, *cal, nodes),
+                 opt_.stance_tilt_options);
   } catch (const std::exception& e) {
     error = e.what();
     cal.reset();
@@ -146,6 +167,9 @@ void LiveBody::solve(std::vector<body::NodeSeries> series, double static_s, doub
     cal_ = std::move(cal);
     cal_source_ = "calibrated";
     ++calibrations_;
+    tilt_new_ = tilt;
+    tilt_ = std::move(tilt);
+    tilt_started_ = false;
   }
   error_ = error;
   phase_ = Phase::kIdle;
@@ -164,11 +188,23 @@ json LiveBody::reset_heading(std::optional<double> target_rad) {
   return {{"tick", last_->tick}, {"heading_deg", heading * 180.0 / M_PI}};
 }
 
+void LiveBody::set_filter(const std::string& filter) {
+  std::lock_guard lock(mu_);
+  tilt_on_ = body::stance_tilt_applies(opt_.stance_tilt, filter);
+  // The new filters start from their own first samples: what was held
+  // belongs to the old ones.
+  tilt_ = tilt_new_;
+  tilt_started_ = false;
+}
+
 json LiveBody::pose(const Frame& f) const {
   std::shared_ptr<const body::BodyCalibration> cal;
+  std::vector<body::Quatd> turn;  // per segment; empty: none
   {
     std::lock_guard lock(mu_);
     cal = cal_;
+    if (tilt_ && tilt_on_ && tilt_started_)
+      for (std::size_t i = 0; i < model_.segments.size(); ++i) turn.push_back(tilt_->turn(i));
   }
   if (!cal || f.nodes.size() <= *std::max_element(node_of_segment_.begin(), node_of_segment_.end()))
     return nullptr;
@@ -177,6 +213,7 @@ json LiveBody::pose(const Frame& f) const {
   std::vector<Eigen::Vector3d> p(n);
   for (std::size_t i = 0; i < n; ++i) {
     q[i] = cal->segment_orientation(i, f.nodes[node_of_segment_[i]].quat);
+    if (!turn.empty()) q[i] = math::quat_multiply<double>(turn[i], q[i]);
     const auto& s = model_.segments[i];
     // The root stands at its rest height above the ENU origin; every joint
     // sits at its offset in the parent segment's frame.

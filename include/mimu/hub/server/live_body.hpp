@@ -11,6 +11,17 @@
 // thread. Until then the model's nominal strapping (node_axes) stands in,
 // when every segment has one. A heading reset (body/reset.hpp) turns every
 // segment onto the root segment's heading at the latest frame.
+//
+// With the robust filter a solved calibration also runs the chain-wide
+// stance tilt correction (body/stance_tilt.hpp) as the offline body commands
+// do: one body::StanceTilt per calibration, fed every frame on the
+// acquisition thread, its last turn applied to the segments served between
+// frames. It turns every segment of a foot's chain together, so the joint
+// angles are those without it. The correction is measured and applied in
+// one heading frame: the magnetometer's (9D, the hub's filters unless their
+// parameters turn it off). In 6D the live segments' headings are tied by the
+// static calibration's heading offsets alone; the offline joint-heading
+// correction, which runs before this one there, has no live counterpart.
 #pragma once
 
 #include <atomic>
@@ -25,8 +36,10 @@
 
 #include "mimu/body/calibration.hpp"
 #include "mimu/body/skeleton.hpp"
+#include "mimu/body/stance_tilt.hpp"
 #include "mimu/hub/acquisition/frame_sink.hpp"
 #include "mimu/hub/acquisition/node_source.hpp"
+#include "mimu/hub/acquisition/pipeline.hpp"
 
 namespace mimu::hub {
 
@@ -37,6 +50,13 @@ struct LiveBodyOptions {
   /// starts this late (the orientation may have moved just before).
   double settle_s = 1.0;
   body::CalibrationOptions calibration;
+  /// The stance tilt correction: kAuto runs it while the filter is the
+  /// robust one (body::stance_tilt_applies), as offline.
+  body::StanceTiltMode stance_tilt = body::StanceTiltMode::kAuto;
+  body::StanceTiltOptions stance_tilt_options;
+  /// The filter the pipeline runs its nodes with (PipelineOptions::filter);
+  /// LiveBody::set_filter follows a change.
+  std::string filter = PipelineOptions{}.filter;
 };
 
 class LiveBody : public FrameConsumer {
@@ -71,6 +91,11 @@ class LiveBody : public FrameConsumer {
   /// The active calibration as the body layer writes it (null: none).
   nlohmann::json calibration_json() const;
 
+  /// The pipeline now runs `filter` (Pipeline::set_filter): the stance tilt
+  /// correction starts again from zero, or stops for a filter it does not
+  /// apply to.
+  void set_filter(const std::string& filter);
+
   /// Called with "stand" when the still phase starts and "move" when the
   /// functional one does (the simulated subject follows it; a real one
   /// follows the page).
@@ -103,6 +128,15 @@ class LiveBody : public FrameConsumer {
   // subject's stop inside the static window).
   bool awaiting_cue_ = false;
   std::vector<body::NodeSeries> series_;  // the capture, model order
+  // The stance tilt correction of the solved calibration (empty: none, or
+  // the nominal strapping), updated by offer() while tilt_on_; tilt_new_ is
+  // it as built, to start again from after a filter change. A heading reset
+  // keeps it: it reads only the segments' frames in their sensors.
+  std::optional<body::StanceTilt> tilt_, tilt_new_;
+  bool tilt_on_ = false;             // the filter is one it applies to
+  bool tilt_started_ = false;        // tilt_ has had its first frame
+  std::vector<body::Quatd> tilt_q_;  // offer()'s scratch, model order
+  std::vector<Eigen::Vector3d> tilt_gyr_, tilt_acc_;
   std::string error_;
   std::vector<std::string> warnings_;
   std::uint64_t calibrations_ = 0;
