@@ -17,10 +17,12 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <regex>
 #include <sstream>
 #include <thread>
 
+#include "mimu/body/calibration.hpp"
 #include "mimu/body/joint_angles.hpp"
 #include "mimu/hub/hub.hpp"
 #include "mimu/hub/server/hub_client.hpp"
@@ -164,10 +166,42 @@ TEST(HubLive, HeadingResetNeedsTheTokenAndTurnsEverySegmentOntoTheTarget) {
   EXPECT_FALSE(bad["ok"].get<bool>());
 }
 
+// Simulator segment frame (x forward, y left, z up in the N-pose) to ISB (x
+// anterior, y superior, z right): the columns are the ISB axes.
+Quatd sim_to_isb() {
+  Eigen::Matrix3d isb;
+  isb.col(0) = Eigen::Vector3d::UnitX();
+  isb.col(1) = Eigen::Vector3d::UnitZ();
+  isb.col(2) = -Eigen::Vector3d::UnitY();
+  return mimu::math::quat_from_rotation_matrix<double>(isb);
+}
+
+// Angle between the earth's vertical seen in two orientations of a segment
+// (the tilt part of their difference, blind to heading), rad.
+double inclination_between(const Quatd& a, const Quatd& b) {
+  const Eigen::Vector3d za = mimu::math::rotate_inverse<double>(a, Eigen::Vector3d::UnitZ());
+  const Eigen::Vector3d zb = mimu::math::rotate_inverse<double>(b, Eigen::Vector3d::UnitZ());
+  return std::atan2(za.cross(zb).norm(), za.dot(zb));
+}
+
+// Live segment orientations against the truth, with and without the stance
+// tilt correction: per segment, sums of squared errors (rad^2).
+struct SegmentErrors {
+  std::vector<double> total, total_raw, incl, incl_raw;
+  std::size_t samples = 0;
+  double worst_angle_change_deg = 0;  // live joint angles against those without the correction
+  double rms(const std::vector<double>& v, std::size_t i) const {
+    return std::sqrt(v[i] / static_cast<double>(samples)) * 180.0 / M_PI;
+  }
+};
+
 // The right knee's flexion on the acquisition thread, every 10th tick: the
 // hub's live pose of the tick and the simulated truth of the same tick (the
 // true thigh and shank orientations, in the ISB axes the body model uses, so
-// that the body layer's own decomposition gives the truth).
+// that the body layer's own decomposition gives the truth). With a model and
+// its calibration, every segment of the pose against the truth too, and
+// against the segments as the calibration alone gives them (no stance tilt
+// correction), with the joint angles of those.
 struct KneeRecorder : mimu::hub::FrameConsumer {
   mimu::hub::Hub* hub = nullptr;
   std::size_t joint = 0;
@@ -182,6 +216,43 @@ struct KneeRecorder : mimu::hub::FrameConsumer {
 
   std::atomic<std::uint64_t> last_tick{0};
 
+  // Set before `on`.
+  const mimu::body::BodyModel* model = nullptr;
+  std::optional<mimu::body::BodyCalibration> cal;
+  std::vector<std::size_t> node_of_segment;
+  SegmentErrors seg;  // guarded by mu
+
+  void compare_segments(const mimu::hub::Frame& f, const json& p) {
+    const std::size_t n = model->segments.size();
+    std::vector<Quatd> raw(n);
+    SegmentErrors& e = seg;  // under mu
+    e.total.resize(n), e.total_raw.resize(n), e.incl.resize(n), e.incl_raw.resize(n);
+    mimu::hub::SimChainSource* sim = hub->sim_source();
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t k = node_of_segment[i];
+      raw[i] = cal->segment_orientation(i, f.nodes[k].quat);
+      const Quatd live = quat(p["segments"][i]["q"]);
+      const Quatd truth = mimu::math::quat_multiply<double>(sim->truth_segment(k), sim_to_isb());
+      const double a = mimu::math::quat_angle_between<double>(live, truth);
+      const double b = mimu::math::quat_angle_between<double>(raw[i], truth);
+      const double c = inclination_between(live, truth), d = inclination_between(raw[i], truth);
+      e.total[i] += a * a, e.total_raw[i] += b * b, e.incl[i] += c * c, e.incl_raw[i] += d * d;
+    }
+    std::size_t jj = 0;
+    for (const int j : model->joints()) {
+      const auto& s = model->segments[static_cast<std::size_t>(j)];
+      const auto a =
+          mimu::body::joint_angles(s.joint_type, s.side, raw[static_cast<std::size_t>(s.parent)],
+                                   raw[static_cast<std::size_t>(j)]);
+      for (int c = 0; c < 3; ++c)
+        e.worst_angle_change_deg =
+            std::max(e.worst_angle_change_deg,
+                     std::abs(wrap_deg(p["angles"][jj][c].get<double>() - a.deg[c])));
+      ++jj;
+    }
+    ++e.samples;
+  }
+
   void offer(const mimu::hub::FrameEvent& ev) override {
     last_tick = ev.frame->tick;
     if (calibrating && ev.frame->tick % 10 == 0) {
@@ -195,13 +266,7 @@ struct KneeRecorder : mimu::hub::FrameConsumer {
     if (!on || ev.frame->tick % 10 != 0) return;
     const json p = hub->control().live_body()->pose(*ev.frame);
     if (p.is_null()) return;
-    // Simulator segment frame (x forward, y left, z up in the N-pose) to
-    // ISB (x anterior, y superior, z right): the columns are the ISB axes.
-    Eigen::Matrix3d isb;
-    isb.col(0) = Eigen::Vector3d::UnitX();
-    isb.col(1) = Eigen::Vector3d::UnitZ();
-    isb.col(2) = -Eigen::Vector3d::UnitY();
-    const Quatd to_isb = mimu::math::quat_from_rotation_matrix<double>(isb);
+    const Quatd to_isb = sim_to_isb();
     mimu::hub::SimChainSource* sim = hub->sim_source();
     const Quatd thigh = mimu::math::quat_multiply<double>(sim->truth_segment(1), to_isb);
     const Quatd shank = mimu::math::quat_multiply<double>(sim->truth_segment(2), to_isb);
@@ -210,6 +275,7 @@ struct KneeRecorder : mimu::hub::FrameConsumer {
                              .deg[0];
     std::lock_guard lock(mu);
     live_truth.emplace_back(p["angles"][joint][0].get<double>(), truth);
+    if (model && cal) compare_segments(*ev.frame, p);
   }
 };
 
@@ -279,15 +345,54 @@ TEST(HubLive, BodyCalibratesFromStandingStillThenWalking) {
   // Walking on: 3 s of the right knee, the hub's angle against the truth of
   // the same tick. The zero and the excursion both count: the live knee
   // must follow the simulated one through the gait (about 0 to 60 degrees).
+  // Every segment against the truth too, and against the segments of the
+  // calibration alone (what the live body served before the stance tilt
+  // correction), on the same ticks.
+  const auto model = mimu::body::read_body_model(
+      (fs::path(MIMU_SOURCE_DIR) / "config/body/lower_body.json").string());
+  const json cal_reply = admin.request("body", {{"calibration", true}});
+  ASSERT_TRUE(cal_reply["calibration_file"].is_object()) << cal_reply.dump();
+  rec->model = &model;
+  rec->cal = mimu::body::calibration_from_json(cal_reply["calibration_file"], "live", &model);
+  const auto nodes = hub.pipeline().nodes();
+  for (const auto& sg : model.segments) {
+    std::size_t k = 0;
+    while (k < nodes.size() && nodes[k].name != sg.node) ++k;
+    ASSERT_LT(k, nodes.size()) << sg.node;
+    rec->node_of_segment.push_back(k);
+  }
   rec->joint = knee;
   rec->on = true;
   std::this_thread::sleep_for(3s);
   rec->on = false;
   std::vector<std::pair<double, double>> kt;
+  SegmentErrors se;
   {
     std::lock_guard lock(rec->mu);
     kt = rec->live_truth;
+    se = rec->seg;
   }
+  ASSERT_GE(se.samples, 50u);
+  for (std::size_t i = 0; i < model.segments.size(); ++i)
+    std::printf(
+        "%-8s live vs truth: %.2f deg (inclination %.2f), without the stance tilt correction "
+        "%.2f (%.2f)\n",
+        model.segments[i].name.c_str(), se.rms(se.total, i), se.rms(se.incl, i),
+        se.rms(se.total_raw, i), se.rms(se.incl_raw, i));
+  std::printf("joint angles against those without the correction: at most %.4f deg apart\n",
+              se.worst_angle_change_deg);
+  // The stance tilt correction levels the chain from the feet's stances
+  // (measured, Release: inclination RMS pelvis 0.14 deg, feet 0.47 / 0.49,
+  // the others 0.24-0.41; without it 0.91, 1.11 / 1.11 and 1.03-1.13), and
+  // so takes from every segment's whole error too.
+  for (std::size_t i = 0; i < model.segments.size(); ++i) {
+    const std::string& name = model.segments[i].name;
+    EXPECT_LT(se.rms(se.incl, i), name == "pelvis" ? 0.4 : 0.7) << name;
+    EXPECT_LT(se.rms(se.total, i), se.rms(se.total_raw, i)) << name;
+  }
+  // It turns every segment of the chain together: the joints stay those of
+  // the calibration.
+  EXPECT_LT(se.worst_angle_change_deg, 0.01);
   ASSERT_GE(kt.size(), 50u);
   double lo = 1e9, hi = -1e9, tlo = 1e9, thi = -1e9, worst = 0, mean = 0;
   for (const auto& [live, truth] : kt) {
