@@ -1,9 +1,10 @@
 // The live hub's body and calibration requests against a real `mimu hub`
 // process with the simulated suit: heading reset (with and without the
 // token), the body calibration from a still N-pose then walking (in-process,
-// against the simulated truth), and a
-// node's magnetometer calibration from a hand-held sweep, written and
-// applied only when the quality gate passes.
+// against the simulated truth: the knee, every segment with the stance tilt
+// correction, the joints unchanged by it), and a node's magnetometer
+// calibration from a hand-held sweep, written and applied only when the
+// quality gate passes.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <signal.h>
