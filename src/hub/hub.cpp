@@ -41,8 +41,12 @@ Hub::Hub(HubOptions opt) : opt_(std::move(opt)) {
   co.sink_factory = opt_.sink_factory;
   control_ = std::make_unique<HubControl>(*pipeline_, plugins_, co);
   if (!opt_.body_model.empty()) {
+    // The live body's stance tilt correction follows the pipeline's filter
+    // (on with the robust filter only, as offline).
+    LiveBodyOptions body_options;
+    body_options.filter = opt_.pipeline.filter;
     auto body = std::make_shared<LiveBody>(body::read_body_model(opt_.body_model.string()),
-                                           pipeline_->nodes());
+                                           pipeline_->nodes(), body_options);
     if (sim_) body->set_cue([sim = sim_](const std::string& cue) { sim->cue_subject(cue); });
     control_->set_live_body(std::move(body));
   }

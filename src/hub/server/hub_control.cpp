@@ -186,6 +186,7 @@ json HubControl::dispatch(const proto::Request& r) {
     json params = b.value("params", json::object());
     if (!params.is_object()) throw std::invalid_argument("field 'params' must be an object");
     pipeline_.set_filter(f.get<std::string>(), params);
+    if (body_) body_->set_filter(f.get<std::string>());
     return {{"filter", f}, {"applied", wait_applied()}};
   }
   if (r.op == "get_calibration") {
