@@ -42,10 +42,40 @@ namespace {
 constexpr const char* kToken = "0f3c9a7e21b84d6f9e0a5c3b7d1f2e48";
 
 std::unique_ptr<Hub> g_hub;
+std::shared_ptr<BuiltinPlugins> g_plugins;
 std::unique_ptr<HubControl> g_control;
 std::unique_ptr<Server::Impl> g_srv;
 fs::path g_dir;
 std::uint64_t g_inputs = 0;
+
+// The hub's state between inputs: every input starts from the same hub, as
+// libFuzzer assumes (an input's outcome must not depend on the ones before
+// it). What a session changes beyond its own connection is put back: the
+// plugins it loaded (they would otherwise pile up, each one more channel
+// per tick and more text in every status and plugin_list reply), the
+// recording it started, and the pipeline's running state, rate and filter.
+struct HubState {
+  bool running = true;
+  double rate_hz = 0;
+  std::string filter;
+};
+HubState g_initial;
+
+void restore_hub() {
+  for (const auto& p : g_plugins->list()) {
+    try {
+      g_plugins->unload(p.at("id").get<std::string>());
+    } catch (const std::runtime_error&) {
+      // A test_fail instance the pipeline has unloaded meanwhile.
+    }
+  }
+  if (g_control->recording()) (void)g_control->stop_recording();
+  Pipeline& pl = g_hub->pipeline();
+  const PipelineStatus st = pl.status();
+  if (st.filter != g_initial.filter) pl.set_filter(g_initial.filter);
+  if (st.rate_hz != g_initial.rate_hz) pl.set_rate(g_initial.rate_hz);
+  if (st.running != g_initial.running) pl.set_running(g_initial.running);
+}
 
 void start_hub() {
   // In memory where the system has it: a recording's stop fsyncs its file,
@@ -76,14 +106,17 @@ void start_hub() {
   co.token = kToken;
   co.record_dir = o.record_dir;
   co.apply_wait = std::chrono::milliseconds(0);
-  g_control =
-      std::make_unique<HubControl>(g_hub->pipeline(), std::make_shared<BuiltinPlugins>(), co);
+  g_plugins = std::make_shared<BuiltinPlugins>();
+  g_control = std::make_unique<HubControl>(g_hub->pipeline(), g_plugins, co);
   // The fuzzer's own server core: the hub's options and pipeline, that
   // control handler, its I/O context run by this thread only.
   g_srv = std::make_unique<Server::Impl>(*g_control, g_hub->pipeline(), o.server);
+  const PipelineStatus st = g_hub->pipeline().status();
+  g_initial = {st.running, st.rate_hz, st.filter};
   std::atexit([] {
     g_srv.reset();
     g_control.reset();
+    g_plugins.reset();
     g_hub.reset();
     std::error_code ec;
     fs::remove_all(g_dir, ec);
@@ -206,12 +239,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } else {
     check_protocol_replies(out);
   }
-  // Keep the recording folder small: whatever the inputs started is stopped.
+  restore_hub();
+  // Keep the recording folder small.
   if (++g_inputs % 2000 == 0) {
-    try {
-      (void)g_control->stop_recording();
-    } catch (...) {
-    }
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(g_dir / "rec", ec)) fs::remove(e.path(), ec);
   }

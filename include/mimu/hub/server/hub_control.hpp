@@ -53,6 +53,11 @@ class HubControl {
   /// record_dir). Throws std::runtime_error.
   nlohmann::json start_recording(const std::filesystem::path& path);
   nlohmann::json stop_recording();
+  /// True while a recording runs.
+  bool recording() const {
+    std::lock_guard lock(record_mutex_);
+    return recording_ != nullptr;
+  }
   nlohmann::json status_json() const;
   nlohmann::json nodes_json() const;
 
