@@ -34,7 +34,6 @@ add_custom_target(mimu_protocol_fuzzer ALL DEPENDS ${MIMU_FUZZER})
 # The session fuzzer: the server's own sources built here with clang++-14 and
 # libFuzzer instrumentation, the rest of the hub from the g++-built libmimu.a
 # (the linker takes from the archives only what these objects do not define).
-set(MIMU_SESSION_FUZZER ${CMAKE_CURRENT_BINARY_DIR}/session_fuzzer)
 set(_session_src
     ${CMAKE_CURRENT_SOURCE_DIR}/session_fuzzer.cpp
     ${PROJECT_SOURCE_DIR}/src/hub/server/server.cpp
@@ -60,31 +59,47 @@ endforeach()
 # need no library), so that only the link waits for the archives: compiled
 # in one command after the libraries, it was the last minute and a half of a
 # fresh sanitizer build, on one core.
-set(_session_objects "")
-foreach(src ${_session_src})
-  get_filename_component(_stem ${src} NAME_WE)
-  set(_obj ${CMAKE_CURRENT_BINARY_DIR}/session_fuzzer_objects/${_stem}.o)
+function(mimu_session_fuzzer_build out target sanitizers all)
+  set(_objects "")
+  foreach(src ${_session_src})
+    get_filename_component(_stem ${src} NAME_WE)
+    set(_obj ${out}_objects/${_stem}.o)
+    add_custom_command(
+      OUTPUT ${_obj}
+      COMMAND ${MIMU_CLANGXX} -std=c++20 -g1 -O1 -fsanitize=${sanitizers}
+              -fno-sanitize-recover=undefined ${_incs} -I${PROJECT_SOURCE_DIR}/src/hub/server
+              -MD -MF ${_obj}.d -c ${src} -o ${_obj}
+      DEPENDS ${src}
+      DEPFILE ${_obj}.d
+      COMMENT "Compiling ${_stem}.cpp for ${target} (clang++-14, -fsanitize=${sanitizers})"
+      VERBATIM)
+    list(APPEND _objects ${_obj})
+  endforeach()
   add_custom_command(
-    OUTPUT ${_obj}
-    COMMAND ${MIMU_CLANGXX} -std=c++20 -g1 -O1 -fsanitize=fuzzer,address,undefined
-            -fno-sanitize-recover=undefined ${_incs} -I${PROJECT_SOURCE_DIR}/src/hub/server
-            -MD -MF ${_obj}.d -c ${src} -o ${_obj}
-    DEPENDS ${src}
-    DEPFILE ${_obj}.d
-    COMMENT "Compiling ${_stem}.cpp for the session fuzzer (clang++-14, libFuzzer, ASan, UBSan)"
+    OUTPUT ${out}
+    COMMAND ${MIMU_CLANGXX} -fsanitize=${sanitizers}
+            ${_objects} -Wl,--start-group ${_session_archives} -Wl,--end-group
+            $<TARGET_FILE:fmt::fmt> ${HDF5_C_LIBRARY_hdf5} ${MOSQUITTO_LIBRARY} -lpthread -ldl
+            -o ${out}
+    DEPENDS ${_objects} ${_session_libs}
+    COMMENT "Linking ${target}"
     VERBATIM)
-  list(APPEND _session_objects ${_obj})
-endforeach()
-add_custom_command(
-  OUTPUT ${MIMU_SESSION_FUZZER}
-  COMMAND ${MIMU_CLANGXX} -fsanitize=fuzzer,address,undefined
-          ${_session_objects} -Wl,--start-group ${_session_archives} -Wl,--end-group
-          $<TARGET_FILE:fmt::fmt> ${HDF5_C_LIBRARY_hdf5} ${MOSQUITTO_LIBRARY} -lpthread -ldl
-          -o ${MIMU_SESSION_FUZZER}
-  DEPENDS ${_session_objects} ${_session_libs}
-  COMMENT "Linking the session fuzzer"
-  VERBATIM)
-add_custom_target(mimu_session_fuzzer ALL DEPENDS ${MIMU_SESSION_FUZZER})
+  if(all)
+    add_custom_target(${target} ALL DEPENDS ${out})
+  else()
+    add_custom_target(${target} DEPENDS ${out})
+  endif()
+endfunction()
+
+# The suite's fuzzer: AddressSanitizer and UndefinedBehaviorSanitizer.
+set(MIMU_SESSION_FUZZER ${CMAKE_CURRENT_BINARY_DIR}/session_fuzzer)
+mimu_session_fuzzer_build(${MIMU_SESSION_FUZZER} mimu_session_fuzzer "fuzzer,address,undefined" ON)
+# The long run's fuzzer (built on demand): the same harness and server
+# sources with UndefinedBehaviorSanitizer but without AddressSanitizer, for
+# the millions of inputs that the instrumented allocator makes slow
+# (docs/hub.md, Fuzzing, says what each one finds).
+mimu_session_fuzzer_build(${CMAKE_CURRENT_BINARY_DIR}/session_fuzzer_long mimu_session_fuzzer_long
+                          "fuzzer,undefined" OFF)
 
 if(MIMU_BUILD_TESTS)
   # New inputs go to a scratch corpus in the build tree; the seeds stay as they are.
