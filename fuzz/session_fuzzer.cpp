@@ -53,7 +53,9 @@ std::uint64_t g_inputs = 0;
 // it). What a session changes beyond its own connection is put back: the
 // plugins it loaded (they would otherwise pile up, each one more channel
 // per tick and more text in every status and plugin_list reply), the
-// recording it started, and the pipeline's running state, rate and filter.
+// recording it started, and the pipeline's running state, rate and filter
+// (a rate or filter change the next tick has still to apply shows in the
+// status only then: it is put back after the next input).
 struct HubState {
   bool running = true;
   double rate_hz = 0;
