@@ -175,7 +175,8 @@ if(Python3_Interpreter_FOUND)
                                     $<TARGET_FILE:mimu_cli>)
   set_tests_properties(docs_client PROPERTIES TIMEOUT 180 LABELS "docs_client;tsan")
 endif()
-# The plugin isolation attack loads the test plugins that crash and hang.
+# The plugin isolation attack loads the test plugins that crash and hang;
+# the plugin limit loads the tremor plugin from the CLI's own plugin folder.
 add_dependencies(security_tests mimu_test_plugin_crashing mimu_test_plugin_hanging
-                 mimu_plugin_host)
+                 mimu_plugin_host mimu_plugin_tremor)
 target_compile_definitions(security_tests PRIVATE MIMU_TEST_PLUGIN_DIR="${MIMU_TEST_PLUGIN_DIR}")

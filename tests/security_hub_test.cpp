@@ -710,4 +710,32 @@ TEST(SecurityHub, WrongTokensInTheProtocolAreThrottled) {
   expect_serving(hub);
 }
 
+// A client with the token cannot load plugins without end (each instance
+// runs every frame in a process of its own): past --max-plugins the load is
+// refused with the limit named, and a freed place serves the next load.
+TEST(SecurityHub, PluginLoadsStopAtTheLimit) {
+  HubProcess hub("plugin_cap", {"--max-plugins", "2"});
+  ASSERT_NE(hub.port, 0) << hub.err();
+  const int fd = connect_to(hub.port);
+  ASSERT_GE(fd, 0);
+  send_all(fd, hello(kToken));
+  std::string in;
+  int id = 0;
+  std::vector<std::string> ids;
+  for (int k = 0; k < 2; ++k) {
+    const json r = request(fd, in, ++id, "plugin_load", {{"name", "tremor"}});
+    ASSERT_TRUE(r.value("ok", false)) << r.dump() << hub.err();
+    ids.push_back(r["plugin"]["id"].get<std::string>());
+  }
+  const json refused = request(fd, in, ++id, "plugin_load", {{"name", "tremor"}});
+  EXPECT_FALSE(refused.value("ok", true)) << refused.dump();
+  EXPECT_NE(refused.dump().find("--max-plugins"), std::string::npos) << refused.dump();
+  EXPECT_EQ(request(fd, in, ++id, "plugin_list")["plugins"].size(), 2u);
+  ASSERT_TRUE(request(fd, in, ++id, "plugin_unload", {{"plugin", ids[0]}}).value("ok", false));
+  const json again = request(fd, in, ++id, "plugin_load", {{"name", "tremor"}});
+  EXPECT_TRUE(again.value("ok", false)) << again.dump() << hub.err();
+  ::close(fd);
+  expect_serving(hub);
+}
+
 }  // namespace security_hub_test

@@ -59,6 +59,7 @@ struct HubArgs {
   double sim_loop = 20;
   std::size_t queue = 256;
   std::size_t max_connections = 256;
+  std::size_t max_plugins = mimu::hub::ControlOptions{}.max_plugins;
   double idle_timeout = 60;
   std::vector<std::string> allow_hosts;
   int realtime = 0;
@@ -166,6 +167,7 @@ int run_hub(const HubArgs& a) {
   o.server.client_queue_frames = a.queue;
   if (a.max_connections < 1) throw std::invalid_argument("--max-connections: at least 1");
   o.server.max_connections = a.max_connections;
+  o.max_plugins = a.max_plugins;
   if (!(a.idle_timeout >= 0)) throw std::invalid_argument("--idle-timeout: seconds, 0 or more");
   o.server.idle_timeout_s = a.idle_timeout;
   o.server.allowed_hosts = a.allow_hosts;
@@ -353,6 +355,9 @@ void add_hub_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-connections", a->max_connections,
                   "Open connections of every kind (protocol, HTTP, SSE) together")
+      ->capture_default_str();
+  cmd->add_option("--max-plugins", a->max_plugins,
+                  "Plugin instances loaded at once (each runs every frame in its own process)")
       ->capture_default_str();
   cmd->add_option("--idle-timeout", a->idle_timeout,
                   "Seconds after which a connection that neither asks nor subscribes is closed "

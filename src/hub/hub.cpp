@@ -39,6 +39,7 @@ Hub::Hub(HubOptions opt) : opt_(std::move(opt)) {
   co.token = token_;
   co.record_dir = opt_.record_dir;
   co.sink_factory = opt_.sink_factory;
+  co.max_plugins = opt_.max_plugins;
   control_ = std::make_unique<HubControl>(*pipeline_, plugins_, co);
   if (!opt_.body_model.empty()) {
     // The live body's stance tilt correction follows the pipeline's filter

@@ -29,6 +29,7 @@ struct HubOptions {
   std::filesystem::path record_dir = ".";  // where record_start's files go
   std::filesystem::path record_file;       // record from the start (empty: not)
   std::vector<std::filesystem::path> plugin_dirs;
+  std::size_t max_plugins = ControlOptions{}.max_plugins;  // instances loaded at once
   /// Makes the plugin service (null: the built-in plugins). `mimu hub`
   /// passes the PluginHost here (hub_glue.hpp).
   std::function<std::shared_ptr<PluginService>(const HubOptions&)> plugin_service;

@@ -255,6 +255,11 @@ json HubControl::dispatch(const proto::Request& r) {
     if (r.op == "plugin_load") {
       json config = b.value("config", json::object());
       if (!config.is_object()) throw std::invalid_argument("field 'config' must be an object");
+      const std::size_t loaded = plugins_->list().size();
+      if (loaded >= opt_.max_plugins)
+        throw std::runtime_error("plugin_load refused: " + std::to_string(loaded) +
+                                 " plugin instances are loaded, the hub's limit (--max-plugins); "
+                                 "unload one first");
       const auto st = pipeline_.status();
       return {{"plugin", plugins_->load(name.get<std::string>(), config, pipeline_.nodes().size(),
                                         st.rate_hz)}};

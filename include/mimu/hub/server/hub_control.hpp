@@ -38,6 +38,10 @@ struct ControlOptions {
   /// take effect (two ticks: 20 ms at 100 Hz), so that a status right after
   /// it shows the new values; past it the reply says "applied": false.
   std::chrono::milliseconds apply_wait{250};
+  /// Plugin instances loaded at once: each runs every frame (a host
+  /// process per instance for the PluginHost), so a client with the token
+  /// must not be able to load without end.
+  std::size_t max_plugins = 16;
 };
 
 class HubControl {
