@@ -27,9 +27,7 @@ NodeSeries fuse_node(const io::Recording& rec, const std::string& name,
 }
 
 eval::RunOptions segment_run_options(const BodyModel& model, std::size_t i, eval::RunOptions opt) {
-  const Segment& seg = model.segments.at(i);
-  const bool foot = seg.parent >= 0 && seg.joint_type == JointType::kAnkle;
-  if (foot && opt.filter == "robust" && !opt.params.contains("stance_update"))
+  if (model.segments.at(i).is_foot() && opt.filter == "robust" && !opt.params.contains("stance_update"))
     opt.params["stance_update"] = true;
   return opt;
 }

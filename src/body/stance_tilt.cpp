@@ -77,7 +77,7 @@ StanceTilt::StanceTilt(const BodyModel& model, const BodyCalibration& cal,
     for (std::size_t i = 0; i < ns; ++i) {
       if (root_of(model, i) != root) continue;
       ch.segments.push_back(i);
-      if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle) {
+      if (model.segments[i].is_foot()) {
         ch.feet.push_back(feet_.size());
         feet_.push_back(i);
       }
@@ -150,7 +150,7 @@ std::vector<double> stance_still_gravity(const BodyModel& model, const BodyCalib
         fmt::format("stance_still_gravity: {} nodes, {} model segments", nodes.size(), ns));
   std::vector<double> gravity(ns, math::kStandardGravity);
   for (std::size_t i = 0; i < ns; ++i)
-    if (model.segments[i].parent >= 0 && model.segments[i].joint_type == JointType::kAnkle)
+    if (model.segments[i].is_foot())
       gravity[i] = still_reading(*nodes[i], cal.static_window);
   return gravity;
 }

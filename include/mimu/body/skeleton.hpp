@@ -49,6 +49,9 @@ struct Segment {
   bool has_node_axes = false;
   Eigen::Vector3d node_anterior = Eigen::Vector3d::UnitX();  // unit, perpendicular to superior
   Eigen::Vector3d node_superior = Eigen::Vector3d::UnitY();
+
+  /// A foot: the segment below an ankle joint.
+  bool is_foot() const { return parent >= 0 && joint_type == JointType::kAnkle; }
 };
 
 struct BodyModel {
