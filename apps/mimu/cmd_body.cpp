@@ -110,7 +110,8 @@ body::BodyCalibration session_calibration(const SessionArgs& a, const Session& s
 // a heading reset, as the options ask.
 body::SegmentOrientationTable session_segments(const SessionArgs& a, const Session& s,
                                                const body::BodyCalibration& cal) {
-  auto seg = body::segment_orientations(s.model, cal, body::match_nodes(s.model, s.nodes));
+  const auto nodes = body::match_nodes(s.model, s.nodes);
+  auto seg = body::segment_orientations(s.model, cal, nodes);
   if (!a.heading_reset.empty()) {
     const auto w = parse_window(a.heading_reset, "--heading-reset");
     body::reset_headings_at(seg, w.from_s, w.to_s);
@@ -130,8 +131,7 @@ body::SegmentOrientationTable session_segments(const SessionArgs& a, const Sessi
   if (body::stance_tilt_applies(body::parse_stance_tilt_mode(a.stance_tilt), a.filter)) {
     body::StanceTiltOptions to;
     to.time_constant_s = a.stance_tilt_tau_s;
-    const auto rep =
-        body::correct_stance_tilt(s.model, cal, body::match_nodes(s.model, s.nodes), seg, to);
+    const auto rep = body::correct_stance_tilt(s.model, cal, nodes, seg, to);
     if (!rep.feet.empty()) {
       std::vector<std::string> shares;
       for (std::size_t j = 0; j < rep.feet.size(); ++j)
