@@ -229,10 +229,11 @@ void MqttClient::on_connect(mosquitto* m, void* self, int rc) {
   std::lock_guard lock(c->mutex_);
   c->connect_rc_ = rc;
   c->connected_ = rc == 0;
-  if (rc == 0) ++c->connects_;
-  if (rc == 0)
+  if (rc == 0) {
+    ++c->connects_;
     for (const auto& [pattern, qos] : c->subscriptions_)
       mosquitto_subscribe(m, nullptr, pattern.c_str(), qos);
+  }
   c->cv_.notify_all();
 }
 

@@ -72,6 +72,7 @@ void LiveBody::offer(const FrameEvent& ev) {
   if (f.nodes.size() <= *std::max_element(node_of_segment_.begin(), node_of_segment_.end()))
     return;  // not this chain's frame
   std::string cue;
+  const double dt = 1.0 / std::max(f.rate_hz, 1.0);
   {
     std::lock_guard lock(mu_);
     last_ = ev.frame;
@@ -84,13 +85,12 @@ void LiveBody::offer(const FrameEvent& ev) {
         tilt_gyr_[i] = n.gyr;
         tilt_acc_[i] = n.acc;
       }
-      tilt_->update(tilt_started_ ? 1.0 / std::max(f.rate_hz, 1.0) : 0.0, tilt_q_, tilt_gyr_,
-                    tilt_acc_);
+      tilt_->update(tilt_started_ ? dt : 0.0, tilt_q_, tilt_gyr_, tilt_acc_);
       tilt_started_ = true;
     }
     if (phase_ != Phase::kStill && phase_ != Phase::kMoving) return;
     if (awaiting_cue_) return;
-    phase_t_s_ = phase_t_s_ < 0 ? 0.0 : phase_t_s_ + 1.0 / std::max(f.rate_hz, 1.0);
+    phase_t_s_ = phase_t_s_ < 0 ? 0.0 : phase_t_s_ + dt;
     const double t = phase_t_s_;
     for (std::size_t i = 0; i < series_.size(); ++i) {
       const NodeFrame& n = f.nodes[node_of_segment_[i]];
