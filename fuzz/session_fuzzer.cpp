@@ -181,24 +181,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   int sv[2];
   if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) != 0) finding("socketpair failed");
   const int client = sv[1];
-  // The whole input goes in at once, without blocking this thread. The
-  // socket's default buffer (net.core.wmem_default, about 200 KiB) holds an
-  // input of -max_len=4096; only when it is full is it enlarged, which
-  // saves two system calls on nearly every input.
+  // Room for a whole input, so that writing it never blocks this thread.
+  const int room = 1 << 20;
+  (void)::setsockopt(client, SOL_SOCKET, SO_SNDBUF, &room, sizeof room);
+  (void)::setsockopt(sv[0], SOL_SOCKET, SO_RCVBUF, &room, sizeof room);
   std::size_t off = 4;
-  bool enlarged = false;
   while (off < size) {
     const ssize_t n = ::send(client, data + off, size - off, MSG_NOSIGNAL | MSG_DONTWAIT);
-    if (n > 0) {
-      off += static_cast<std::size_t>(n);
-    } else if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK) && !enlarged) {
-      const int room = 1 << 20;
-      (void)::setsockopt(client, SOL_SOCKET, SO_SNDBUF, &room, sizeof room);
-      (void)::setsockopt(sv[0], SOL_SOCKET, SO_RCVBUF, &room, sizeof room);
-      enlarged = true;
-    } else {
-      break;
-    }
+    if (n <= 0) break;
+    off += static_cast<std::size_t>(n);
   }
   ::shutdown(client, SHUT_WR);
 
