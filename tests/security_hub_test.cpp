@@ -248,6 +248,13 @@ std::string hello(const std::string& token = "") {
   return proto::encode_message(proto::MsgType::kHello, h.dump());
 }
 
+/// A protocol connection that said hello with the token (-1: no connection).
+int connect_with_token(std::uint16_t port) {
+  const int fd = connect_to(port);
+  if (fd >= 0) send_all(fd, hello(kToken));
+  return fd;
+}
+
 /// Every message in `bytes` (complete ones).
 std::vector<proto::Message> messages(const std::string& bytes) {
   std::vector<proto::Message> out;
@@ -544,8 +551,8 @@ TEST(SecurityHub, RecordStartNeverOverwritesOrFollowsLinks) {
   { std::ofstream(hub.dir / "outside.txt") << "outside\n"; }
   fs::create_symlink(hub.dir / "outside.txt", rec / "link.csv");
   fs::create_symlink(hub.dir / "dangling.txt", rec / "dangling.csv");
-  const int fd = connect_to(hub.port);
-  send_all(fd, hello(kToken));
+  const int fd = connect_with_token(hub.port);
+  ASSERT_GE(fd, 0);
   int id = 10;
   std::string in;
   const auto ask = [&](const std::string& file_json) {
@@ -625,9 +632,8 @@ TEST(SecurityHub, CrashingAndHangingPluginsCostNoFrameAndNoShutdown) {
   const fs::path file = dir / "run.csv";
   HubProcess hub("plugins", {"--record", file.string(), "--plugin-dir", MIMU_TEST_PLUGIN_DIR});
   ASSERT_NE(hub.port, 0) << hub.err();
-  const int fd = connect_to(hub.port);
+  const int fd = connect_with_token(hub.port);
   ASSERT_GE(fd, 0);
-  send_all(fd, hello(kToken));
   std::string in;
   int id = 0;
   const json crash =
@@ -716,9 +722,8 @@ TEST(SecurityHub, WrongTokensInTheProtocolAreThrottled) {
 TEST(SecurityHub, PluginLoadsStopAtTheLimit) {
   HubProcess hub("plugin_cap", {"--max-plugins", "2"});
   ASSERT_NE(hub.port, 0) << hub.err();
-  const int fd = connect_to(hub.port);
+  const int fd = connect_with_token(hub.port);
   ASSERT_GE(fd, 0);
-  send_all(fd, hello(kToken));
   std::string in;
   int id = 0;
   std::vector<std::string> ids;

@@ -376,19 +376,19 @@ TEST(SimTruth, PhaseCacheGivesTheUncachedBits) {
       e.v.insert(e.v.end(), {a.hip_flexion, a.hip_abduction, a.knee_flexion, a.ankle_dorsiflexion});
     }
   };
+  // Model by model, segment by segment, then the legs' angles.
+  auto model_by_model = [&](std::vector<Eval>& out) {
+    for (std::size_t i = 0; i < n; ++i)
+      for (int seg = 0; seg < sim::kSegmentCount; ++seg)
+        for (double t : times) evaluate(*models[i], t, seg, out[i]);
+    for (std::size_t i = 0; i < n; ++i)
+      for (double t : times) legs(*models[i], t, out[i]);
+  };
   std::vector<Eval> plain(n), by_segment(n), in_step(n);
   sim::GaitModel::set_phase_cache(false);
-  for (std::size_t i = 0; i < n; ++i)
-    for (int seg = 0; seg < sim::kSegmentCount; ++seg)
-      for (double t : times) evaluate(*models[i], t, seg, plain[i]);
-  for (std::size_t i = 0; i < n; ++i)
-    for (double t : times) legs(*models[i], t, plain[i]);
+  model_by_model(plain);
   sim::GaitModel::set_phase_cache(true);
-  for (std::size_t i = 0; i < n; ++i)
-    for (int seg = 0; seg < sim::kSegmentCount; ++seg)
-      for (double t : times) evaluate(*models[i], t, seg, by_segment[i]);
-  for (std::size_t i = 0; i < n; ++i)
-    for (double t : times) legs(*models[i], t, by_segment[i]);
+  model_by_model(by_segment);
   std::vector<Eval> twice(n);
   for (double t : times)
     for (int seg = sim::kSegmentCount - 1; seg >= 0; --seg)

@@ -27,7 +27,8 @@ NodeSeries fuse_node(const io::Recording& rec, const std::string& name,
 }
 
 eval::RunOptions segment_run_options(const BodyModel& model, std::size_t i, eval::RunOptions opt) {
-  if (model.segments.at(i).is_foot() && opt.filter == "robust" && !opt.params.contains("stance_update"))
+  if (model.segments.at(i).is_foot() && opt.filter == "robust" &&
+      !opt.params.contains("stance_update"))
     opt.params["stance_update"] = true;
   return opt;
 }

@@ -150,8 +150,7 @@ std::vector<double> stance_still_gravity(const BodyModel& model, const BodyCalib
         fmt::format("stance_still_gravity: {} nodes, {} model segments", nodes.size(), ns));
   std::vector<double> gravity(ns, math::kStandardGravity);
   for (std::size_t i = 0; i < ns; ++i)
-    if (model.segments[i].is_foot())
-      gravity[i] = still_reading(*nodes[i], cal.static_window);
+    if (model.segments[i].is_foot()) gravity[i] = still_reading(*nodes[i], cal.static_window);
   return gravity;
 }
 
